@@ -1,0 +1,2 @@
+//! meshworm-bench (being built).
+fn main() {}
