@@ -1,8 +1,8 @@
 //! Framing: one message per frame, `COBS( seq ‖ message ‖ crc ) 0x00`.
 //!
 //! * `seq` — the [`Seq`] as a postcard varint (1–3 bytes);
-//! * `message` — the postcard encoding of a [`Request`](crate::Request) or
-//!   [`Uplink`](crate::Uplink);
+//! * `message` — the postcard encoding of a [`Request`] or
+//!   [`Uplink`];
 //! * `crc` — [`CRC16`] (CRC-16/IBM-3740, a.k.a. CCITT-FALSE: poly 0x1021, init 0xFFFF, not
 //!   reflected, xorout 0, check 0x29B1) over `seq ‖ message`, little-endian;
 //! * the whole is COBS-encoded (no `0x00` inside) and terminated by one `0x00`.
@@ -10,7 +10,16 @@
 //! A [`Decoder`] takes bytes one at a time in fixed memory and yields a result at every `0x00`;
 //! after any error it has already resynchronised, because the next byte starts a new frame.
 //! Empty frames (`0x00 0x00`) are skipped silently, so a sender may emit a lone `0x00` to flush
-//! a receiver's half-received garbage.
+//! a receiver's half-received garbage. A sender prefixes nothing to a frame.
+//!
+//! Guarantees (tested in `protocol/tests/corruption.rs`, specified in `docs/wire-format.md`):
+//! * **recovery** — every frame preceded by a `0x00` (or the start of the stream) and not
+//!   itself corrupted is decoded, whatever garbage came before;
+//! * **truncation and merging** — a frame cut short or run into the following bytes is always
+//!   rejected: the message must end exactly at the CRC, and postcard is self-delimiting;
+//! * **bit errors** — a single flipped bit inside the content is always caught by the CRC; a
+//!   flipped COBS code byte reshapes the content and is caught by COBS, the CRC (all but 2⁻¹⁶)
+//!   and the exact-length parse together.
 
 use postcard::experimental::max_size::MaxSize;
 use serde::Serialize;
@@ -36,6 +45,17 @@ pub const fn content_max<T: MaxSize>() -> usize {
 /// Largest frame on the wire carrying `T`: COBS overhead and the `0x00` delimiter included.
 pub const fn frame_max<T: MaxSize>() -> usize {
     cobs::max_encoding_length(content_max::<T>()) + 1
+}
+
+/// Largest frame on the wire for a message whose postcard encoding is at most `message_max`
+/// bytes: sequence number (≤ 3), CRC (2), COBS overhead and the `0x00` delimiter included.
+///
+/// ```
+/// use meshworm_protocol::{frame::{frame_max, frame_max_for_len}, MaxSize, Request};
+/// assert_eq!(frame_max_for_len(Request::POSTCARD_MAX_SIZE), frame_max::<Request>());
+/// ```
+pub const fn frame_max_for_len(message_max: usize) -> usize {
+    cobs::max_encoding_length(Seq::POSTCARD_MAX_SIZE + message_max + CRC_LEN) + 1
 }
 
 /// Largest request frame on the wire, delimiter included. Size receive buffers with it.
@@ -123,18 +143,27 @@ pub enum FrameError {
 /// let n = encode_frame(1, &Request::Heartbeat, &mut out).unwrap();
 /// assert_eq!(out[n - 1], 0x00);
 /// ```
-pub fn encode_frame<T: Serialize>(seq: Seq, body: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn encode_frame<T: Serialize>(
+    seq: Seq,
+    body: &T,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let mut scratch = [0u8; SCRATCH_MAX];
     let head = postcard::to_slice(&seq, &mut scratch)
         .map_err(|_| EncodeError::MessageTooLarge)?
         .len();
-    let tail = scratch.get_mut(head..SCRATCH_MAX - CRC_LEN).ok_or(EncodeError::MessageTooLarge)?;
-    let body_len = postcard::to_slice(body, tail).map_err(|_| EncodeError::MessageTooLarge)?.len();
+    let tail = scratch
+        .get_mut(head..SCRATCH_MAX - CRC_LEN)
+        .ok_or(EncodeError::MessageTooLarge)?;
+    let body_len = postcard::to_slice(body, tail)
+        .map_err(|_| EncodeError::MessageTooLarge)?
+        .len();
     let content = head + body_len;
     let crc = CRC16.checksum(&scratch[..content]);
     scratch[content..content + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
     let content = content + CRC_LEN;
-    let encoded = cobs::try_encode(&scratch[..content], out).map_err(|_| EncodeError::BufferTooSmall)?;
+    let encoded =
+        cobs::try_encode(&scratch[..content], out).map_err(|_| EncodeError::BufferTooSmall)?;
     let delimiter = out.get_mut(encoded).ok_or(EncodeError::BufferTooSmall)?;
     *delimiter = 0x00;
     Ok(encoded + 1)
@@ -172,7 +201,11 @@ impl<const CAP: usize> Default for Decoder<CAP> {
 impl<const CAP: usize> Decoder<CAP> {
     /// An empty decoder.
     pub const fn new() -> Self {
-        Decoder { buf: [0; CAP], len: 0, overflow: false }
+        Decoder {
+            buf: [0; CAP],
+            len: 0,
+            overflow: false,
+        }
     }
 
     /// Discards any partial frame.
@@ -188,7 +221,10 @@ impl<const CAP: usize> Decoder<CAP> {
 
     /// Feeds one byte. Returns `Some` at the end of every non-empty frame: the message, or why
     /// the frame was rejected. Never panics, whatever the input.
-    pub fn push<T: DeserializeOwned>(&mut self, byte: u8) -> Option<Result<Envelope<T>, FrameError>> {
+    pub fn push<T: DeserializeOwned>(
+        &mut self,
+        byte: u8,
+    ) -> Option<Result<Envelope<T>, FrameError>> {
         if byte != 0x00 {
             if self.len < CAP {
                 self.buf[self.len] = byte;

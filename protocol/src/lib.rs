@@ -36,7 +36,10 @@
 //! assert_eq!(got, Some(Envelope { seq: 7, body: request }));
 //! ```
 #![no_std]
-#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+#![cfg_attr(
+    not(test),
+    warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 #[cfg(feature = "std")]
 extern crate std;
@@ -46,9 +49,9 @@ pub mod message;
 pub mod version;
 
 pub use frame::{
-    encode_frame, Decoder, EncodeError, Envelope, FrameError, CRC16, REQUEST_FRAME_MAX,
-    UPLINK_FRAME_MAX,
+    CRC16, Decoder, EncodeError, Envelope, FrameError, REQUEST_FRAME_MAX, UPLINK_FRAME_MAX,
+    encode_frame,
 };
 pub use message::*;
 pub use postcard::experimental::max_size::MaxSize;
-pub use version::{schema_hash_of, PROTOCOL_VERSION, SCHEMA_HASH};
+pub use version::{PROTOCOL_VERSION, SCHEMA_HASH, schema_hash_of};

@@ -41,7 +41,18 @@ pub const MAX_CHANNELS_PER_TELEMETRY: usize = 32;
 /// assert_eq!(Duty::from_fraction(0.25), Some(Duty::from_permille(250).unwrap()));
 /// ```
 #[derive(
-    Serialize, Deserialize, MaxSize, Schema, Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash,
+    Serialize,
+    Deserialize,
+    MaxSize,
+    Schema,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
 )]
 pub struct Duty(u16);
 
@@ -53,7 +64,22 @@ impl Duty {
 
     /// A duty from permille; `None` above 1000.
     pub const fn from_permille(permille: u16) -> Option<Duty> {
-        if permille <= 1000 { Some(Duty(permille)) } else { None }
+        if permille <= 1000 {
+            Some(Duty(permille))
+        } else {
+            None
+        }
+    }
+
+    /// A duty holding any raw permille value, as it may arrive from the wire (a peer can send
+    /// any `u16`). For testing a receiver's range checks; senders use [`Duty::from_permille`].
+    ///
+    /// ```
+    /// use meshworm_protocol::Duty;
+    /// assert!(!Duty::from_raw_permille(1500).is_valid());
+    /// ```
+    pub const fn from_raw_permille(permille: u16) -> Duty {
+        Duty(permille)
     }
 
     /// A duty from a fraction in `[0, 1]`, rounded to the nearest permille; `None` outside.
@@ -383,6 +409,9 @@ pub enum ErrorCode {
     NoSession,
     /// An emergency stop is latched; send `Hello` to clear it.
     EmergencyStopped,
+    /// A pin or ADC reported an error while carrying out the request; every channel was
+    /// switched off (see [`TripReason::HardwareFault`]).
+    HardwareFault,
 }
 
 impl fmt::Display for ErrorCode {
@@ -398,6 +427,7 @@ impl fmt::Display for ErrorCode {
             ErrorCode::InvalidArgument => "invalid argument",
             ErrorCode::NoSession => "no session (send Hello first)",
             ErrorCode::EmergencyStopped => "emergency stop latched",
+            ErrorCode::HardwareFault => "hardware fault (every channel switched off)",
         })
     }
 }

@@ -3,14 +3,18 @@
 //!
 //! The hash is 64-bit FNV-1a over a canonical walk of the `postcard-schema` description of
 //! [`Request`] and [`Uplink`]: every type name, field name, variant name and data-model kind,
-//! in declaration order. Renaming, reordering, adding or retyping any field or variant changes
-//! it, so two ends built from different message definitions refuse each other at `Hello`
-//! even if someone forgot to bump the version.
+//! in declaration order, followed by the capacities of the bounded collections
+//! ([`MAX_SENSORS_PER_FRAME`], [`MAX_CHANNELS_PER_TELEMETRY`]) as little-endian `u32`s.
+//! Renaming, reordering, adding or retyping any field or variant, or changing a capacity,
+//! changes it, so two ends built from different message definitions refuse each other at
+//! `Hello` even if someone forgot to bump the version.
 
 use postcard_schema::Schema;
-use postcard_schema::schema::{DataModelType, DataModelVariant, NamedType, NamedValue, NamedVariant};
+use postcard_schema::schema::{
+    DataModelType, DataModelVariant, NamedType, NamedValue, NamedVariant,
+};
 
-use crate::message::{Request, Uplink};
+use crate::message::{MAX_CHANNELS_PER_TELEMETRY, MAX_SENSORS_PER_FRAME, Request, Uplink};
 
 /// The protocol version. Bump on any incompatible change.
 pub const PROTOCOL_VERSION: u16 = 1;
@@ -18,7 +22,12 @@ pub const PROTOCOL_VERSION: u16 = 1;
 /// Hash of the message definitions of this build (see the module docs).
 pub const SCHEMA_HASH: u64 = {
     let h = hash_type(FNV_OFFSET, Request::SCHEMA);
-    hash_type(h, Uplink::SCHEMA)
+    let h = hash_type(h, Uplink::SCHEMA);
+    // A bounded collection's capacity is not part of its postcard-schema description (a
+    // `heapless::Vec<u16, 8>` is just a sequence of u16), yet a peer built with another
+    // capacity refuses longer frames: fold the capacities in explicitly.
+    let h = hash_bytes(h, &(MAX_SENSORS_PER_FRAME as u32).to_le_bytes());
+    hash_bytes(h, &(MAX_CHANNELS_PER_TELEMETRY as u32).to_le_bytes())
 };
 
 /// The schema hash of any type with a `postcard-schema` description, computed the same way as
