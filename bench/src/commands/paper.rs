@@ -1,0 +1,445 @@
+//! `paper`: every experiment on the paper scene, printed as one side-by-side table — the
+//! quantity, the paper's value, this run's value and the difference.
+//!
+//! The paper's numbers live here only as the reference column ([`REFERENCE`]); every figure
+//! in the "this run" column comes out of the run. On the emulator δ and the speeds are
+//! measured from the ground truth (segment lengths and body position), as the paper measured
+//! them with a camera; on a board they would need external tracking and show "n/a".
+
+use std::time::Instant;
+
+use anyhow::{Context as _, Result};
+use meshworm_protocol::{Direction, Duty, Gait};
+use serde_json::json;
+
+use super::Context;
+use super::calibrate::{CalibrationOutcome, CalibrationPlan, run_calibration};
+use super::gait::{GaitRun, GaitSpec, finite, run_gait};
+use super::sweep::{SweepResult, run_sweep};
+use crate::cli::{GlobalArgs, PaperArgs, SweepArgs};
+use crate::output::table::{num, rel_diff};
+use crate::output::{Output, Table};
+use crate::target::{Target, load_scene};
+
+/// The paper's reported values (Seok et al., §IV–V, Figs. 12, 14–19): the reference column.
+pub mod reference {
+    /// Mean segment length change δ (mm), §V from Fig. 14.
+    pub const DELTA_MM: f64 = 9.98;
+    /// Eq. 6's speed for the short wave (mm/s), §V.
+    pub const SPEED_THEORY_MM_S: f64 = 3.99;
+    /// Measured short-wave speed (mm/s), Fig. 15.
+    pub const SPEED_MEASURED_MM_S: f64 = 3.47;
+    /// Energy of one 400 mA, 200 ms pulse (J), §IV-A.
+    pub const ENERGY_PER_PULSE_J: f64 = 3.2;
+    /// Closed-loop optimum pulse interval τ (ms), Fig. 19.
+    pub const TAU_OPT_MS: f64 = 680.0;
+    /// The gait of §IV-A: f = 1/2.5 Hz, 400 mA pulses of 200 ms.
+    pub const PERIOD_MS: u16 = 2500;
+    /// Pulse width of the gait (ms).
+    pub const PULSE_MS: u16 = 200;
+    /// Fig. 12's drive levels (mA).
+    pub const FIG12_CURRENTS_MA: [f64; 2] = [200.0, 400.0];
+}
+
+/// Everything the paper command measured.
+#[derive(Debug)]
+struct PaperRun {
+    short: GaitRun,
+    long: GaitRun,
+    sweep: SweepResult,
+    calibration: CalibrationOutcome,
+    coil_geometry: Option<CoilGeometryEnergy>,
+    scene_resistance_ohm: Option<(f64, f64)>,
+}
+
+/// The energy of one gait pulse on a copy of the scene whose coil resistance is the one of the
+/// coil geometry (wire length × resistance per metre).
+#[derive(Debug, Clone, Copy)]
+struct CoilGeometryEnergy {
+    resistance_ohm: f64,
+    energy_per_pulse_j: f64,
+}
+
+fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpec {
+    GaitSpec {
+        gait: Gait {
+            waves: 1,
+            wave_length,
+            segments,
+            period_ms: reference::PERIOD_MS,
+            pulse_ms: reference::PULSE_MS,
+            duty: Duty::FULL,
+            direction: Direction::Forward,
+            cycles: Some(cycles),
+        },
+        settle_cycles: (cycles / 4).clamp(1, 2),
+        telemetry_ms: 20,
+        label: label.to_string(),
+    }
+}
+
+fn segments_of(target: &Target) -> Result<u8> {
+    let n = target
+        .scene()
+        .map(|s| s.segments())
+        .unwrap_or(5)
+        .min(usize::from(target.info().channels));
+    u8::try_from(n).context("more than 255 segments")
+}
+
+/// A gait on a fresh emulator (or on the board).
+fn gait_on(
+    global: &GlobalArgs,
+    board: Option<&Target>,
+    wave_length: u8,
+    cycles: u16,
+    label: &str,
+    out: &Output,
+) -> Result<GaitRun> {
+    match board {
+        Some(target) => {
+            let spec = gait_spec(segments_of(target)?, wave_length, cycles, label);
+            let run = run_gait(target, &spec, out, label);
+            target.safe_off();
+            run
+        }
+        None => {
+            let target = Target::open(global, "paper")?;
+            let spec = gait_spec(segments_of(&target)?, wave_length, cycles, label);
+            run_gait(&target, &spec, out, label)
+        }
+    }
+}
+
+/// Energy per pulse with the coil-geometry resistance (emulator, when the scene has a wire):
+/// the scene's coil is R_M = R′·L in martensite and R_A = R_M·ρ_A/ρ_M in austenite; the
+/// coil-geometry case holds R = R′·L whatever the phase (ρ_A = ρ_M).
+fn coil_geometry_energy(global: &GlobalArgs, out: &Output) -> Result<Option<CoilGeometryEnergy>> {
+    if global.port.is_some() {
+        return Ok(None);
+    }
+    let mut scene = load_scene(global.sim.as_deref(), "paper")?;
+    let Some(wire) = scene.wire.as_mut() else {
+        return Ok(None);
+    };
+    let geometry_ohm = wire.resistance_per_m * wire.length_m;
+    wire.resistivity_austenite_uohm_cm = wire.resistivity_martensite_uohm_cm;
+    let target = Target::emulator(scene, global.seed)?;
+    let spec = gait_spec(segments_of(&target)?, 1, 1, "coil-geometry");
+    let spec = GaitSpec {
+        settle_cycles: 0,
+        ..spec
+    };
+    let run = run_gait(&target, &spec, out, "coil-geometry R")?;
+    Ok(Some(CoilGeometryEnergy {
+        resistance_ohm: geometry_ohm,
+        energy_per_pulse_j: run.summary().energy_per_pulse_j,
+    }))
+}
+
+/// The scene's coil resistance in martensite and in austenite (Ω).
+fn scene_resistance(global: &GlobalArgs) -> Option<(f64, f64)> {
+    if global.port.is_some() {
+        return None;
+    }
+    let scene = load_scene(global.sim.as_deref(), "paper").ok()?;
+    let wire = scene.wire.as_ref()?;
+    let r_m = wire.resistance_per_m * wire.length_m;
+    Some((
+        r_m,
+        r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm,
+    ))
+}
+
+fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
+    let global = &ctx.global;
+    let out = &ctx.out;
+    let sweep_args = SweepArgs {
+        currents_ma: reference::FIG12_CURRENTS_MA.to_vec(),
+        pulses_ms: Vec::new(),
+        channel: 0,
+        target_fraction: 0.9,
+        record_ms: 4000,
+        full_scale_ma: None,
+    };
+    // Fig. 12 and Fig. 19 run on a single segment: the segment-bench scene, unless --sim chose
+    // a scene (then everything runs on it).
+    let bench_global = GlobalArgs {
+        sim: global
+            .sim
+            .clone()
+            .or_else(|| Some("segment-bench".to_string())),
+        ..global.clone()
+    };
+    let plan = CalibrationPlan {
+        channel: 0,
+        start_ms: None,
+        iterations: args.iterations,
+        duty: None,
+        t_max_ms: None,
+    };
+    if global.port.is_some() {
+        // One board: everything in turn.
+        let board = Target::open(global, "paper")?;
+        let short = gait_on(global, Some(&board), 1, args.cycles, "short-wave", out)?;
+        let long = gait_on(global, Some(&board), 2, args.cycles, "long-wave", out)?;
+        drop(board);
+        let sweep = run_sweep(global, &sweep_args, out)?;
+        let target = Target::open(global, "paper")?;
+        let calibration = run_calibration(&target, &plan, out)?;
+        return Ok(PaperRun {
+            short,
+            long,
+            sweep,
+            calibration,
+            coil_geometry: None,
+            scene_resistance_ohm: None,
+        });
+    }
+    // The emulator: independent experiments on fresh boards, two at a time.
+    std::thread::scope(|scope| {
+        let long = scope.spawn(|| -> Result<(GaitRun, CalibrationOutcome)> {
+            let long = gait_on(global, None, 2, args.cycles, "long-wave", out)?;
+            let target = Target::open(&bench_global, "segment-bench")?;
+            let calibration = run_calibration(&target, &plan, out)?;
+            Ok((long, calibration))
+        });
+        let short = gait_on(global, None, 1, args.cycles, "short-wave", out)?;
+        let sweep = run_sweep(&bench_global, &sweep_args, out)?;
+        let coil_geometry = coil_geometry_energy(global, out)?;
+        let (long, calibration) = long
+            .join()
+            .map_err(|_| anyhow::anyhow!("the long-wave experiment failed"))??;
+        Ok(PaperRun {
+            short,
+            long,
+            sweep,
+            calibration,
+            coil_geometry,
+            scene_resistance_ohm: scene_resistance(global),
+        })
+    })
+}
+
+/// Runs `paper`.
+pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
+    let started = Instant::now();
+    let run = measure(ctx, args)?;
+    let short = run.short.summary();
+    let long = run.long.summary();
+    run.short
+        .write(&ctx.out, "short-wave", ("fig14", "fig15"))?;
+    run.long.write(&ctx.out, "long-wave", ("fig16", "fig17"))?;
+    super::sweep::write(&run.sweep, &ctx.out)?;
+    super::calibrate::write(&run.calibration, &ctx.out)?;
+    let faster = run.sweep.high_faster();
+    let less_energy = run.sweep.high_less_energy();
+    let elapsed = started.elapsed().as_secs_f64();
+    let source = if run.short.truth.is_some() {
+        "ground truth: segment lengths and body position (paper: camera)"
+    } else {
+        "n/a on a board: needs external tracking"
+    };
+    let table_csv = {
+        let mut csv = crate::output::Csv::new(&["quantity", "paper", "this_run", "difference"]);
+        csv.push_text(&[
+            "delta_mm",
+            &reference::DELTA_MM.to_string(),
+            &short.delta_truth_mean_mm.to_string(),
+            &rel_diff(short.delta_truth_mean_mm, reference::DELTA_MM),
+        ]);
+        csv.push_text(&[
+            "speed_theory_mm_s",
+            &reference::SPEED_THEORY_MM_S.to_string(),
+            &short.speed_theory_mm_s.to_string(),
+            &rel_diff(short.speed_theory_mm_s, reference::SPEED_THEORY_MM_S),
+        ]);
+        csv.push_text(&[
+            "speed_measured_mm_s",
+            &reference::SPEED_MEASURED_MM_S.to_string(),
+            &short.speed_measured_mm_s.to_string(),
+            &rel_diff(short.speed_measured_mm_s, reference::SPEED_MEASURED_MM_S),
+        ]);
+        csv.push_text(&[
+            "speed_long_wave_mm_s",
+            "slower than short-wave",
+            &long.speed_measured_mm_s.to_string(),
+            "",
+        ]);
+        csv.push_text(&[
+            "energy_per_pulse_j",
+            &reference::ENERGY_PER_PULSE_J.to_string(),
+            &short.energy_per_pulse_j.to_string(),
+            &rel_diff(short.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+        ]);
+        csv.push_text(&[
+            "tau_opt_ms",
+            &reference::TAU_OPT_MS.to_string(),
+            &run.calibration.tau_opt_ms.to_string(),
+            &rel_diff(run.calibration.tau_opt_ms, reference::TAU_OPT_MS),
+        ]);
+        csv.push_text(&[
+            "fig12_400ma_faster",
+            "true",
+            &format!("{}", faster.unwrap_or(false)),
+            "",
+        ]);
+        csv.push_text(&[
+            "fig12_400ma_less_energy",
+            "true",
+            &format!("{}", less_energy.unwrap_or(false)),
+            "",
+        ]);
+        csv
+    };
+    ctx.out.csv("paper_table", &table_csv)?;
+    if ctx.out.is_json() {
+        return ctx.out.json(&json!({
+            "delta_mm": finite(short.delta_truth_mean_mm),
+            "speed_theory_mm_s": finite(short.speed_theory_mm_s),
+            "speed_measured_mm_s": finite(short.speed_measured_mm_s),
+            "speed_long_wave_mm_s": finite(long.speed_measured_mm_s),
+            "speed_long_wave_theory_mm_s": finite(long.speed_theory_mm_s),
+            "energy_per_pulse_j": finite(short.energy_per_pulse_j),
+            "energy_per_pulse_coil_geometry_j": run.coil_geometry.map(|c| finite(c.energy_per_pulse_j)),
+            "coil_resistance_martensite_ohm": run.scene_resistance_ohm.map(|r| finite(r.0)),
+            "coil_resistance_austenite_ohm": run.scene_resistance_ohm.map(|r| finite(r.1)),
+            "coil_resistance_geometry_ohm": run.coil_geometry.map(|c| finite(c.resistance_ohm)),
+            "tau_opt_ms": finite(run.calibration.tau_opt_ms),
+            "calibration_duty": run.calibration.duty,
+            "calibration_current_equivalent_ma": run.calibration.current_equivalent_ma.map(finite),
+            "calibration_iterations": run.calibration.iterations.len(),
+            "fig12_400ma_faster": faster.unwrap_or(false),
+            "fig12_400ma_less_energy": less_energy.unwrap_or(false),
+            "fig12_levels": super::sweep::sweep_json(&run.sweep)["levels"].clone(),
+            "delta_per_segment_mm": short.delta_truth_mm.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
+            "cycles": args.cycles,
+            "seed": ctx.global.seed,
+            "measured_from": source,
+            "run_time_s": elapsed,
+            "output_dir": ctx.out.dir().display().to_string(),
+        }));
+    }
+    let mut t = Table::new(&["quantity", "paper", "this run", "difference"]);
+    t.row(&[
+        "δ, mean segment length change (mm)".to_string(),
+        num(reference::DELTA_MM, 2),
+        num(short.delta_truth_mean_mm, 2),
+        rel_diff(short.delta_truth_mean_mm, reference::DELTA_MM),
+    ]);
+    t.row(&[
+        "eq. 6 speed δ·N_w·l_w·f, short wave (mm/s)".to_string(),
+        num(reference::SPEED_THEORY_MM_S, 2),
+        num(short.speed_theory_mm_s, 2),
+        rel_diff(short.speed_theory_mm_s, reference::SPEED_THEORY_MM_S),
+    ]);
+    t.row(&[
+        "measured speed, short wave (mm/s)".to_string(),
+        num(reference::SPEED_MEASURED_MM_S, 2),
+        num(short.speed_measured_mm_s, 2),
+        rel_diff(short.speed_measured_mm_s, reference::SPEED_MEASURED_MM_S),
+    ]);
+    t.row(&[
+        "measured below eq. 6 by".to_string(),
+        rel_diff(reference::SPEED_MEASURED_MM_S, reference::SPEED_THEORY_MM_S),
+        rel_diff(short.speed_measured_mm_s, short.speed_theory_mm_s),
+        String::new(),
+    ]);
+    let long_slower = long.speed_measured_mm_s < short.speed_measured_mm_s;
+    t.row(&[
+        "measured speed, long wave (mm/s)".to_string(),
+        "below short wave".to_string(),
+        format!(
+            "{} ({})",
+            num(long.speed_measured_mm_s, 2),
+            if long_slower { "below" } else { "NOT below" }
+        ),
+        String::new(),
+    ]);
+    let r_scene = run
+        .scene_resistance_ohm
+        .map(|(m, a)| format!(", R = {m:.0}–{a:.0} Ω"))
+        .unwrap_or_default();
+    t.row(&[
+        format!("energy per 400 mA, 200 ms pulse (J{r_scene})"),
+        format!("≈ {}", num(reference::ENERGY_PER_PULSE_J, 1)),
+        num(short.energy_per_pulse_j, 2),
+        rel_diff(short.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+    ]);
+    if let Some(c) = run.coil_geometry {
+        t.row(&[
+            format!(
+                "  … with the coil-geometry R = {:.0} Ω in both phases (J)",
+                c.resistance_ohm
+            ),
+            "(≈ 100 Ω implied)".to_string(),
+            num(c.energy_per_pulse_j, 2),
+            rel_diff(c.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+        ]);
+    }
+    let yes = |b: Option<bool>| match b {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "n/a",
+    };
+    let lv = |ma: f64| {
+        run.sweep
+            .levels
+            .iter()
+            .find(|l| (l.current_ma - ma).abs() < 1e-6)
+            .copied()
+    };
+    let (l200, l400) = (lv(200.0), lv(400.0));
+    t.row(&[
+        "Fig. 12: 400 mA reaches the contraction sooner".to_string(),
+        "yes".to_string(),
+        format!(
+            "{} ({} s vs {} s)",
+            yes(faster),
+            num(l400.map(|l| l.time_to_target_s).unwrap_or(f64::NAN), 2),
+            num(l200.map(|l| l.time_to_target_s).unwrap_or(f64::NAN), 2)
+        ),
+        String::new(),
+    ]);
+    t.row(&[
+        "Fig. 12: 400 mA spends less energy to get there".to_string(),
+        "yes".to_string(),
+        format!(
+            "{} ({} J vs {} J)",
+            yes(less_energy),
+            num(l400.map(|l| l.energy_to_target_j).unwrap_or(f64::NAN), 2),
+            num(l200.map(|l| l.energy_to_target_j).unwrap_or(f64::NAN), 2)
+        ),
+        String::new(),
+    ]);
+    t.row(&[
+        format!(
+            "calibrated optimum τ (ms), {}",
+            run.calibration.drive_text()
+        ),
+        format!("≈ {}", num(reference::TAU_OPT_MS, 0)),
+        num(run.calibration.tau_opt_ms, 0),
+        rel_diff(run.calibration.tau_opt_ms, reference::TAU_OPT_MS),
+    ]);
+    ctx.out.say(format!(
+        "meshworm-bench paper — {} cycles per gait, seed {}, {}",
+        args.cycles, ctx.global.seed, run.short.target
+    ));
+    ctx.out.say(t);
+    ctx.out.say(format!("δ and speeds measured from {source}."));
+    ctx.out.say(format!(
+        "Fig. 12 on {}: drive levels as duty (I/{:.0} mA)² (equal Joule power); target contraction {} {}.",
+        run.sweep.target_description,
+        run.sweep.full_scale_a * 1000.0,
+        num(run.sweep.target, 2),
+        run.sweep.unit
+    ));
+    ctx.out.say(format!(
+        "Fig. 19 on {}: {}",
+        run.calibration.target,
+        run.calibration.drive_note()
+    ));
+    ctx.out.say_written();
+    ctx.out.say(format!("run time {elapsed:.1} s"));
+    Ok(())
+}

@@ -1,0 +1,477 @@
+//! `pulse`: one pulse on one channel and the hall deflection response over time.
+//!
+//! The bench reads the hall sensor at rest (δ0 of the paper's law δ = V^(−1/3) − δ0), starts
+//! the pulse, and records the sensor through telemetry in device time (the board's own
+//! timestamps), plus the ground truth (radius, coil temperature, phase, energy) on the
+//! emulator.
+
+use std::time::Duration;
+
+use anyhow::{Context as _, Result, bail};
+use meshworm_protocol::{Duty, SensorWindow, Subscription};
+use meshworm_sim::link::lock_sim;
+use serde_json::{Value, json};
+
+use super::Context;
+use super::gait::{duty_from_fraction, finite, hall_laws};
+use crate::cli::{DriveArgs, PulseArgs};
+use crate::hall::HallLaw;
+use crate::output::table::num;
+use crate::output::{Chart, Csv, Output, Series, Table};
+use crate::target::Target;
+
+/// The full-duty coil current (A) of a target: the scene's supply on the emulator, or
+/// `--full-scale-ma` on a board.
+pub fn full_scale_a(target: &Target, full_scale_ma: Option<f64>) -> Option<f64> {
+    full_scale_ma.map(|ma| ma / 1000.0).or_else(|| {
+        target
+            .scene()
+            .and_then(|s| s.supply.as_ref())
+            .map(|s| s.current_a)
+    })
+}
+
+/// The duty that drives `current_a` worth of Joule heating from a supply regulated at
+/// `full_a` with the gate fully on: P = duty·I_full²·R = I²·R ⇒ duty = (I/I_full)².
+pub fn duty_for_current(current_a: f64, full_a: f64) -> Result<Duty> {
+    if !(current_a.is_finite() && current_a > 0.0) {
+        bail!("--current-ma must be > 0, got {} mA", current_a * 1000.0);
+    }
+    if !(full_a.is_finite() && full_a > 0.0) {
+        bail!(
+            "the full-duty current must be > 0, got {} mA",
+            full_a * 1000.0
+        );
+    }
+    if current_a > full_a * (1.0 + 1e-9) {
+        bail!(
+            "{:.0} mA is more than the supply's {:.0} mA with the gate fully on",
+            current_a * 1000.0,
+            full_a * 1000.0
+        );
+    }
+    duty_from_fraction(((current_a / full_a).powi(2)).min(1.0))
+}
+
+/// The drive of a pulse from `--duty` / `--current-ma`.
+pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>) -> Result<Duty> {
+    match (drive.duty, drive.current_ma) {
+        (Some(d), None) => duty_from_fraction(d),
+        (None, Some(ma)) => {
+            let full = full_scale_a(target, full_scale_ma).context(
+                "--current-ma needs --full-scale-ma on a board (the coil current at full duty)",
+            )?;
+            duty_for_current(ma / 1000.0, full)
+        }
+        (None, None) => Ok(Duty::FULL),
+        (Some(_), Some(_)) => bail!("give --duty or --current-ma, not both"),
+    }
+}
+
+/// One pulse to apply and record.
+#[derive(Debug, Clone)]
+pub struct PulseSpec {
+    /// Channel (and hall sensor).
+    pub channel: u8,
+    /// On-time (ms).
+    pub ms: u16,
+    /// Drive.
+    pub duty: Duty,
+    /// Recording length from the pulse start (ms).
+    pub record_ms: u32,
+    /// Sampling period (ms).
+    pub sample_ms: u16,
+}
+
+/// The emulator's ground truth for one segment during a pulse.
+#[derive(Debug, Clone, Default)]
+pub struct PulseTruth {
+    /// Time since the pulse start (s).
+    pub t_s: Vec<f64>,
+    /// Radius (m).
+    pub radius_m: Vec<f64>,
+    /// Coil temperature (°C).
+    pub temperature_c: Vec<f64>,
+    /// Martensite fraction.
+    pub martensite: Vec<f64>,
+    /// Energy drawn since the start (J).
+    pub energy_j: Vec<f64>,
+    /// Hottest mesh contact (°C).
+    pub mesh_c: Vec<f64>,
+}
+
+/// A recorded pulse.
+#[derive(Debug, Clone)]
+pub struct PulseRun {
+    /// What was applied.
+    pub spec: PulseSpec,
+    /// Sensor sample times since the pulse start (s).
+    pub t_s: Vec<f64>,
+    /// Raw hall readings.
+    pub counts: Vec<u16>,
+    /// Channel-on bit mask (channels 0..32) of each telemetry frame.
+    pub channels_on: Vec<u32>,
+    /// The hall law (δ0 at rest).
+    pub hall: HallLaw,
+    /// mm of radius per hall unit (emulator scale).
+    pub hall_mm_per_unit: Option<f64>,
+    /// Ground truth (emulator).
+    pub truth: Option<PulseTruth>,
+    /// Events during the run (interlock trips …).
+    pub events: Vec<String>,
+}
+
+/// Applies and records one pulse on `target`.
+pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
+    let info = target.info();
+    if spec.channel >= info.channels {
+        bail!(
+            "--channel {}: the board has channels 0..{}",
+            spec.channel,
+            info.channels
+        );
+    }
+    if spec.channel >= info.adc_channels {
+        bail!(
+            "--channel {}: the board has hall sensors 0..{}",
+            spec.channel,
+            info.adc_channels
+        );
+    }
+    if spec.sample_ms == 0 {
+        bail!("--sample-ms must be > 0");
+    }
+    let rest = target
+        .board
+        .read_sensors(spec.channel, 1)
+        .context("cannot read the hall sensor")?;
+    let ts0 = rest.timestamp_ms;
+    let (laws, hall_mm_per_unit) = hall_laws(target, rest.counts.as_slice());
+    let hall = laws
+        .first()
+        .copied()
+        .unwrap_or_else(|| HallLaw::new(info.adc_bits, 0.0));
+    target
+        .board
+        .subscribe(&Subscription {
+            period_ms: spec.sample_ms,
+            sensors: SensorWindow {
+                first: spec.channel,
+                count: 1,
+            },
+            channels_first: 0,
+        })
+        .context("cannot subscribe to telemetry")?;
+    let _ = target.board.take_telemetry();
+    let _ = target.board.take_events();
+    if let Some(side) = &target.sim {
+        lock_sim(&side.sim).start_recording(Duration::from_millis(u64::from(spec.sample_ms)));
+    }
+    let start_ms = ts0;
+    target
+        .board
+        .pulse(
+            spec.channel,
+            Duration::from_millis(u64::from(spec.ms)),
+            spec.duty,
+        )
+        .with_context(|| {
+            format!(
+                "the board refused a {} ms pulse at duty {} on channel {}",
+                spec.ms, spec.duty, spec.channel
+            )
+        })?;
+    target.wait(
+        Duration::from_millis(u64::from(spec.record_ms)),
+        Duration::from_millis(100),
+        |_| Ok(()),
+    )?;
+    target
+        .board
+        .unsubscribe()
+        .context("cannot stop telemetry")?;
+    let mut t_s = Vec::new();
+    let mut counts = Vec::new();
+    let mut channels_on = Vec::new();
+    for frame in target.board.take_telemetry() {
+        if let Some(&c) = frame.counts.as_slice().first() {
+            t_s.push(f64::from(frame.timestamp_ms.wrapping_sub(start_ms)) / 1000.0);
+            counts.push(c);
+            channels_on.push(frame.channels_on);
+        }
+    }
+    let events = target
+        .board
+        .take_events()
+        .into_iter()
+        .map(|e| format!("{e:?}"))
+        .collect();
+    let ch = usize::from(spec.channel);
+    let truth = target
+        .sim
+        .as_ref()
+        .and_then(|side| lock_sim(&side.sim).take_recording())
+        .map(|rec| {
+            let mut truth = PulseTruth::default();
+            let (t0, e0) = rec
+                .samples
+                .first()
+                .map(|s| (s.truth.time_s, s.truth.energy_j))
+                .unwrap_or((0.0, 0.0));
+            for sample in &rec.samples {
+                let seg = sample.truth.segments.get(ch);
+                truth.t_s.push(sample.truth.time_s - t0);
+                truth
+                    .radius_m
+                    .push(seg.map(|s| s.radius_m).unwrap_or(f64::NAN));
+                truth
+                    .temperature_c
+                    .push(seg.map(|s| s.temperature_c).unwrap_or(f64::NAN));
+                truth
+                    .martensite
+                    .push(seg.map(|s| s.martensite_fraction).unwrap_or(f64::NAN));
+                truth.energy_j.push(sample.truth.energy_j - e0);
+                truth.mesh_c.push(sample.truth.mesh_temperature_max_c);
+            }
+            truth
+        });
+    Ok(PulseRun {
+        spec: spec.clone(),
+        t_s,
+        counts,
+        channels_on,
+        hall,
+        hall_mm_per_unit,
+        truth,
+        events,
+    })
+}
+
+impl PulseRun {
+    /// Telemetry frames in which a channel other than the pulsed one was on.
+    pub fn other_channels_seen_on(&self) -> usize {
+        let own = 1u32.checked_shl(u32::from(self.spec.channel)).unwrap_or(0);
+        self.channels_on.iter().filter(|&&mask| mask & !own != 0).count()
+    }
+
+    /// Hall deflection over time (units of V^(−1/3)).
+    pub fn hall_deflection(&self) -> Vec<(f64, f64)> {
+        self.t_s
+            .iter()
+            .zip(&self.counts)
+            .map(|(&t, &c)| (t, self.hall.deflection(f64::from(c))))
+            .collect()
+    }
+
+    /// Radius contraction r0 − r over time (mm): ground truth on the emulator, the hall-derived
+    /// figure otherwise (NaN without a scale).
+    pub fn contraction_mm(&self) -> Vec<(f64, f64)> {
+        match &self.truth {
+            Some(truth) => {
+                let r0 = truth.radius_m.first().copied().unwrap_or(f64::NAN);
+                truth
+                    .t_s
+                    .iter()
+                    .zip(&truth.radius_m)
+                    .map(|(&t, &r)| (t, (r0 - r) * 1000.0))
+                    .collect()
+            }
+            None => {
+                let k = self.hall_mm_per_unit.unwrap_or(f64::NAN);
+                self.hall_deflection()
+                    .into_iter()
+                    .map(|(t, d)| (t, d * k))
+                    .collect()
+            }
+        }
+    }
+
+    /// Radius over time (mm), ground truth.
+    pub fn radius_mm(&self) -> Vec<(f64, f64)> {
+        self.truth
+            .as_ref()
+            .map(|t| {
+                t.t_s
+                    .iter()
+                    .zip(&t.radius_m)
+                    .map(|(&t, &r)| (t, r * 1000.0))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// Energy drawn by time `at` (J, ground truth), NaN without truth.
+    pub fn energy_by(&self, at: f64) -> f64 {
+        match &self.truth {
+            Some(t) if at.is_finite() => super::gait::sample_at(&t.t_s, &t.energy_j, at),
+            _ => f64::NAN,
+        }
+    }
+
+    /// Total energy drawn (J).
+    pub fn energy_total(&self) -> f64 {
+        self.truth
+            .as_ref()
+            .and_then(|t| t.energy_j.last().copied())
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Peak contraction (mm) and when (s).
+    pub fn peak(&self) -> (f64, f64) {
+        self.contraction_mm()
+            .into_iter()
+            .filter(|p| p.1.is_finite())
+            .fold((f64::NAN, f64::NAN), |(best, at), (t, v)| {
+                if best.is_nan() || v > best {
+                    (v, t)
+                } else {
+                    (best, at)
+                }
+            })
+    }
+
+    /// Hottest coil temperature (°C).
+    pub fn peak_temperature(&self) -> f64 {
+        self.truth
+            .as_ref()
+            .map(|t| {
+                t.temperature_c
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Writes `stem.csv` (sensor and truth series).
+    pub fn write_csv(&self, out: &Output, stem: &str) -> Result<()> {
+        let mut csv = Csv::new(&["t_s", "hall_counts", "hall_delta"]);
+        for (t, &c) in self.t_s.iter().zip(&self.counts) {
+            csv.push(&[*t, f64::from(c), self.hall.deflection(f64::from(c))]);
+        }
+        out.csv(&format!("{stem}_sensor"), &csv)?;
+        if let Some(truth) = &self.truth {
+            let mut csv = Csv::new(&[
+                "t_s",
+                "radius_mm",
+                "temperature_c",
+                "martensite",
+                "energy_j",
+                "mesh_c",
+            ]);
+            for k in 0..truth.t_s.len() {
+                csv.push(&[
+                    truth.t_s[k],
+                    truth.radius_m[k] * 1000.0,
+                    truth.temperature_c[k],
+                    truth.martensite[k],
+                    truth.energy_j[k],
+                    truth.mesh_c[k],
+                ]);
+            }
+            out.csv(&format!("{stem}_truth"), &csv)?;
+        }
+        Ok(())
+    }
+}
+
+/// The record as JSON.
+pub fn pulse_json(run: &PulseRun) -> Value {
+    let (peak, at) = run.peak();
+    let hall = run.hall_deflection();
+    let hall_peak = hall
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(f64::NAN, f64::max);
+    json!({
+        "channel": run.spec.channel,
+        "pulse_ms": run.spec.ms,
+        "duty": run.spec.duty.fraction(),
+        "samples": run.t_s.len(),
+        "rest_counts": run.counts.first(),
+        "hall_delta_peak": finite(hall_peak),
+        "contraction_peak_mm": finite(peak),
+        "contraction_peak_at_s": finite(at),
+        "energy_j": finite(run.energy_total()),
+        "peak_coil_c": finite(run.peak_temperature()),
+        "other_channels_seen_on": run.other_channels_seen_on(),
+        "events": run.events,
+    })
+}
+
+/// Runs `pulse`.
+pub fn run(ctx: &Context, args: &PulseArgs) -> Result<()> {
+    let target = Target::open(&ctx.global, "paper")?;
+    let duty = drive_duty(&target, &args.drive, args.full_scale_ma)?;
+    let spec = PulseSpec {
+        channel: args.channel,
+        ms: args.ms,
+        duty,
+        record_ms: args.record_ms.unwrap_or(u32::from(args.ms) + 3000),
+        sample_ms: args.sample_ms,
+    };
+    ctx.out.note(format!(
+        "{}: {} ms pulse at duty {} on channel {}",
+        target.description, spec.ms, duty, spec.channel
+    ));
+    let run = run_pulse(&target, &spec)?;
+    target.safe_off();
+    run.write_csv(&ctx.out, "pulse")?;
+    let mut panels = vec![
+        Chart::new(
+            "Hall deflection δ = δ0 − V^(−1/3)",
+            "time since pulse start (s)",
+            "δ (V^(−1/3) units)",
+        )
+        .with(Series::line(
+            format!("channel {}", spec.channel),
+            run.hall_deflection(),
+        )),
+    ];
+    if run.truth.is_some() {
+        panels.push(
+            Chart::new(
+                "Radius (ground truth)",
+                "time since pulse start (s)",
+                "radius (mm)",
+            )
+            .with(Series::line("truth", run.radius_mm())),
+        );
+    }
+    ctx.out.plot("pulse_response", &panels)?;
+    if ctx.out.is_json() {
+        return ctx.out.json(&pulse_json(&run));
+    }
+    let (peak, at) = run.peak();
+    let hall_peak = run
+        .hall_deflection()
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(f64::NAN, f64::max);
+    let mut t = Table::new(&["quantity", "value"]);
+    t.row(&["target".to_string(), target.description.clone()]);
+    t.row(&[
+        "pulse".to_string(),
+        format!(
+            "{} ms at duty {} on channel {}",
+            spec.ms, duty, spec.channel
+        ),
+    ]);
+    t.row(&["samples".to_string(), run.t_s.len().to_string()]);
+    t.row(&["peak hall δ (V^-1/3 units)".to_string(), num(hall_peak, 4)]);
+    t.row(&["peak contraction (mm)".to_string(), num(peak, 2)]);
+    t.row(&["at (s)".to_string(), num(at, 3)]);
+    t.row(&["energy (J)".to_string(), num(run.energy_total(), 3)]);
+    t.row(&[
+        "hottest coil (°C)".to_string(),
+        num(run.peak_temperature(), 1),
+    ]);
+    ctx.out.say(t);
+    for e in &run.events {
+        ctx.out.say(format!("event: {e}"));
+    }
+    ctx.out.say_written();
+    Ok(())
+}

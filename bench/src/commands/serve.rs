@@ -1,0 +1,58 @@
+//! `serve`: the emulator on a pseudo-terminal (meshworm_sim::serve), so a board-side program or
+//! another bench can open it with `--port`.
+
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::{Context as _, Result, bail};
+use meshworm_sim::serve::{PtyServer, ServeOptions};
+use serde_json::json;
+
+use super::Context;
+use crate::cli::ServeArgs;
+use crate::{interrupt, target};
+
+/// Runs `serve`.
+pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
+    if ctx.global.port.is_some() {
+        bail!("`serve` serves the emulator; it takes --sim [SCENE|FILE], not --port");
+    }
+    let scene = target::load_scene(ctx.global.sim.as_deref(), "paper")?;
+    let duration = match args.for_s {
+        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => bail!("--for-s must be a number of seconds > 0, got {s}"),
+        None => None,
+    };
+    let options = ServeOptions {
+        seed: ctx.global.seed,
+        speed: args.speed,
+        baud: ctx.global.baud,
+        duration,
+    };
+    let mut server = PtyServer::open(&scene, &options).context("cannot start the PTY server")?;
+    if ctx.out.is_json() {
+        ctx.out
+            .json(&json!({ "pty": server.path(), "scene": scene.name }))?;
+    } else {
+        crate::output::print_line(&format!("pty: {}", server.path()));
+    }
+    // The path must reach a parent process reading our stdout before we block.
+    let _ = std::io::stdout().flush();
+    ctx.out.note(format!(
+        "serving scene `{}` at speed ×{}; Ctrl-C stops",
+        scene.name, args.speed
+    ));
+    let summary = server
+        .run(interrupt::flag())
+        .context("the PTY server failed")?;
+    ctx.out.note(format!(
+        "served {:.1} s of virtual time: {} bytes in, {} out, {} dropped",
+        summary.virtual_time.as_secs_f64(),
+        summary.bytes_in,
+        summary.bytes_out,
+        summary.bytes_dropped
+    ));
+    // The emulated board is dropped with the server: nothing stays on.
+    interrupt::check()?;
+    Ok(())
+}

@@ -1,0 +1,595 @@
+//! `sweep`: the Fig. 12 experiment — drive levels × pulse widths on one segment, the radius
+//! against time, the time to reach a given contraction and the energy spent reaching it; and
+//! the paper's ordering: the higher current with a shorter pulse is faster and spends less.
+//!
+//! A drive level in mA is applied as the duty with the same Joule power from the supply
+//! regulated at its full-duty current (`duty = (I/I_full)²`, see [`super::pulse`]). Pulse
+//! widths default to those the board's interlocks allow at each level (max on-time and the
+//! I²t budget). On the emulator every run starts from a fresh board (same scene and seed), so
+//! runs do not heat each other; on a board they run one after the other, each recording long
+//! enough for the coil to recover.
+
+use anyhow::{Context as _, Result, bail};
+use meshworm_protocol::{Duty, Limits};
+use serde_json::{Value, json};
+
+use super::Context;
+use super::gait::finite;
+use super::pulse::{PulseRun, PulseSpec, duty_for_current, full_scale_a, run_pulse};
+use crate::cli::{GlobalArgs, SweepArgs};
+use crate::output::table::num;
+use crate::output::{Chart, Csv, Output, Series, Table};
+use crate::stats;
+use crate::target::{Target, load_scene};
+
+/// Pulse widths tried when none are given (ms); each level keeps those its interlocks allow.
+const DEFAULT_WIDTHS_MS: [u16; 6] = [100, 200, 300, 500, 1000, 2000];
+
+/// A colour per drive level (blues, reds, greens …), lighter for shorter pulses.
+fn shade(level: usize, index: usize, count: usize) -> (u8, u8, u8) {
+    const BASES: [(f64, f64, f64); 4] = [
+        (31.0, 90.0, 180.0),
+        (214.0, 39.0, 40.0),
+        (44.0, 140.0, 44.0),
+        (148.0, 103.0, 189.0),
+    ];
+    let (r, g, b) = BASES[level % BASES.len()];
+    // from 55 % towards white (short pulses) to the full colour (the longest)
+    let k = if count > 1 {
+        index as f64 / (count - 1) as f64
+    } else {
+        1.0
+    };
+    let mix = 0.45 * (1.0 - k);
+    let f = |c: f64| (c + (255.0 - c) * mix).round().clamp(0.0, 255.0) as u8;
+    (f(r), f(g), f(b))
+}
+
+/// A planned point: drive level (mA), its duty, pulse width (ms).
+type Planned = (f64, Duty, u16);
+
+/// One point of the sweep.
+#[derive(Debug, Clone)]
+pub struct SweepPoint {
+    /// Drive level (mA).
+    pub current_ma: f64,
+    /// Its duty.
+    pub duty: Duty,
+    /// Pulse width (ms).
+    pub pulse_ms: u16,
+    /// The recording, or why the board refused.
+    pub run: Result<PulseRun, String>,
+}
+
+impl SweepPoint {
+    /// The response curve: contraction in mm (truth) or hall δ on a board.
+    fn response(&self) -> Vec<(f64, f64)> {
+        match &self.run {
+            Ok(run) if run.truth.is_some() => run.contraction_mm(),
+            Ok(run) => run.hall_deflection(),
+            Err(_) => Vec::new(),
+        }
+    }
+
+    fn peak(&self) -> f64 {
+        self.response()
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .fold(f64::NAN, f64::max)
+    }
+}
+
+/// The best a drive level does at reaching the target contraction.
+#[derive(Debug, Clone, Copy)]
+pub struct LevelResult {
+    /// Drive level (mA).
+    pub current_ma: f64,
+    /// Shortest time to the target over its pulse widths (s).
+    pub time_to_target_s: f64,
+    /// Pulse width of that run (ms).
+    pub fastest_pulse_ms: u16,
+    /// Least energy spent by the time the target is reached (J).
+    pub energy_to_target_j: f64,
+    /// Pulse width of that run (ms).
+    pub cheapest_pulse_ms: u16,
+}
+
+/// The whole sweep.
+#[derive(Debug, Clone)]
+pub struct SweepResult {
+    /// Every point.
+    pub points: Vec<SweepPoint>,
+    /// Target contraction (mm on the emulator, hall δ on a board).
+    pub target: f64,
+    /// Unit of `target`.
+    pub unit: &'static str,
+    /// Per level.
+    pub levels: Vec<LevelResult>,
+    /// What ran.
+    pub target_description: String,
+    /// Full-duty current (A).
+    pub full_scale_a: f64,
+}
+
+impl SweepResult {
+    fn level(&self, ma: f64) -> Option<&LevelResult> {
+        self.levels
+            .iter()
+            .find(|l| (l.current_ma - ma).abs() < 1e-6)
+    }
+
+    /// Whether the highest drive level reaches the target sooner than the lowest.
+    pub fn high_faster(&self) -> Option<bool> {
+        let (lo, hi) = self.extremes()?;
+        let (a, b) = (
+            self.level(lo)?.time_to_target_s,
+            self.level(hi)?.time_to_target_s,
+        );
+        (a.is_finite() || b.is_finite()).then(|| b < a || (b.is_finite() && !a.is_finite()))
+    }
+
+    /// Whether the highest drive level spends less energy reaching the target than the lowest.
+    pub fn high_less_energy(&self) -> Option<bool> {
+        let (lo, hi) = self.extremes()?;
+        let (a, b) = (
+            self.level(lo)?.energy_to_target_j,
+            self.level(hi)?.energy_to_target_j,
+        );
+        (a.is_finite() && b.is_finite()).then_some(b < a)
+    }
+
+    /// Lowest and highest drive level.
+    pub fn extremes(&self) -> Option<(f64, f64)> {
+        stats::min_max(self.levels.iter().map(|l| l.current_ma)).filter(|(a, b)| a < b)
+    }
+}
+
+/// The pulse widths a level allows: max on-time and the I²t budget (duty² · t ≤ budget).
+pub fn allowed_widths(duty: Duty, limits: &Limits, candidates: &[u16]) -> Vec<u16> {
+    let d2 = f64::from(duty.fraction()).powi(2);
+    candidates
+        .iter()
+        .copied()
+        .filter(|&t| t <= limits.max_on_ms && d2 * f64::from(t) <= f64::from(limits.heat_budget_ms))
+        .collect()
+}
+
+/// Runs the sweep described by `args` with the global options (`--sim` default: segment-bench).
+pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<SweepResult> {
+    if args.currents_ma.is_empty() {
+        bail!("--currents-ma needs at least one level");
+    }
+    if !(args.target_fraction > 0.0 && args.target_fraction <= 1.0) {
+        bail!(
+            "--target-fraction must be in (0, 1], got {}",
+            args.target_fraction
+        );
+    }
+    // One target to learn the limits and the supply (and, on a board, to run everything on).
+    let probe = Target::open(global, "segment-bench")?;
+    let full = full_scale_a(&probe, args.full_scale_ma)
+        .context("sweep needs the coil current at full duty: --full-scale-ma on a board")?;
+    let limits = probe.board.limits();
+    let mut plan = Vec::new();
+    for &ma in &args.currents_ma {
+        let duty = duty_for_current(ma / 1000.0, full)?;
+        let widths = if args.pulses_ms.is_empty() {
+            allowed_widths(duty, &limits, &DEFAULT_WIDTHS_MS)
+        } else {
+            args.pulses_ms.clone()
+        };
+        if widths.is_empty() {
+            bail!("no pulse width is allowed at {ma} mA by the board's limits");
+        }
+        plan.extend(widths.into_iter().map(|w| (ma, duty, w)));
+    }
+    let spec_for = |duty: Duty, ms: u16| PulseSpec {
+        channel: args.channel,
+        ms,
+        duty,
+        record_ms: args.record_ms.max(u32::from(ms) + 200),
+        sample_ms: 10,
+    };
+    let bar = out.progress(plan.len() as u64, "sweep");
+    let points: Vec<SweepPoint> = if let Some(side) = &probe.sim {
+        // Fresh emulated board per point, two at a time (the machine's cores).
+        let scene = side.scene.clone();
+        let seed = global.seed;
+        drop(probe);
+        let mut results: Vec<Option<SweepPoint>> = vec![None; plan.len()];
+        let workers = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+            .clamp(1, 4);
+        std::thread::scope(|scope| -> Result<()> {
+            let chunks: Vec<Vec<(usize, Planned)>> = (0..workers)
+                .map(|w| {
+                    plan.iter()
+                        .copied()
+                        .enumerate()
+                        .filter(|(i, _)| i % workers == w)
+                        .collect()
+                })
+                .collect();
+            let handles: Vec<_> = chunks
+                .into_iter()
+                .map(|chunk| {
+                    let scene = scene.clone();
+                    let bar = bar.clone();
+                    let spec_for = &spec_for;
+                    scope.spawn(move || -> Result<Vec<(usize, SweepPoint)>> {
+                        let mut done = Vec::new();
+                        for (i, (ma, duty, w)) in chunk {
+                            crate::interrupt::check()?;
+                            let target = Target::emulator(scene.clone(), seed)?;
+                            let run = run_pulse(&target, &spec_for(duty, w))
+                                .map_err(|e| format!("{e:#}"));
+                            if let Err(e) = &run
+                                && crate::interrupt::requested()
+                            {
+                                bail!("{e}");
+                            }
+                            done.push((
+                                i,
+                                SweepPoint {
+                                    current_ma: ma,
+                                    duty,
+                                    pulse_ms: w,
+                                    run,
+                                },
+                            ));
+                            bar.inc(1);
+                        }
+                        Ok(done)
+                    })
+                })
+                .collect();
+            for h in handles {
+                let done = h
+                    .join()
+                    .map_err(|_| anyhow::anyhow!("a sweep worker failed"))??;
+                for (i, p) in done {
+                    results[i] = Some(p);
+                }
+            }
+            Ok(())
+        })?;
+        crate::interrupt::check()?;
+        results.into_iter().flatten().collect()
+    } else {
+        let mut points = Vec::new();
+        for (ma, duty, w) in plan {
+            crate::interrupt::check()?;
+            let run = run_pulse(&probe, &spec_for(duty, w)).map_err(|e| format!("{e:#}"));
+            crate::interrupt::check()?;
+            points.push(SweepPoint {
+                current_ma: ma,
+                duty,
+                pulse_ms: w,
+                run,
+            });
+            bar.inc(1);
+        }
+        probe.safe_off();
+        points
+    };
+    bar.finish_and_clear();
+    let description = if global.port.is_some() {
+        "board".to_string()
+    } else {
+        format!(
+            "emulator, scene `{}`, seed {}",
+            load_scene(global.sim.as_deref(), "segment-bench")?.name,
+            global.seed
+        )
+    };
+    Ok(evaluate(points, args.target_fraction, description, full))
+}
+
+/// Time and energy to the target for every level.
+pub fn evaluate(
+    points: Vec<SweepPoint>,
+    fraction: f64,
+    description: String,
+    full: f64,
+) -> SweepResult {
+    let truth = points
+        .iter()
+        .any(|p| matches!(&p.run, Ok(r) if r.truth.is_some()));
+    let mut levels_ma: Vec<f64> = Vec::new();
+    for p in &points {
+        if !levels_ma.iter().any(|&m| (m - p.current_ma).abs() < 1e-9) {
+            levels_ma.push(p.current_ma);
+        }
+    }
+    let best_peak = |ma: f64| {
+        points
+            .iter()
+            .filter(|p| (p.current_ma - ma).abs() < 1e-9)
+            .map(SweepPoint::peak)
+            .filter(|v| v.is_finite())
+            .fold(f64::NAN, f64::max)
+    };
+    let target = fraction
+        * levels_ma
+            .iter()
+            .map(|&m| best_peak(m))
+            .fold(f64::NAN, f64::min);
+    let levels = levels_ma
+        .iter()
+        .map(|&ma| {
+            let mut level = LevelResult {
+                current_ma: ma,
+                time_to_target_s: f64::NAN,
+                fastest_pulse_ms: 0,
+                energy_to_target_j: f64::NAN,
+                cheapest_pulse_ms: 0,
+            };
+            for p in points.iter().filter(|p| (p.current_ma - ma).abs() < 1e-9) {
+                let Ok(run) = &p.run else { continue };
+                let Some(t) = stats::first_crossing(&p.response(), target) else {
+                    continue;
+                };
+                if level.time_to_target_s.is_nan() || t < level.time_to_target_s {
+                    level.time_to_target_s = t;
+                    level.fastest_pulse_ms = p.pulse_ms;
+                }
+                let e = run.energy_by(t);
+                if e.is_finite()
+                    && (level.energy_to_target_j.is_nan() || e < level.energy_to_target_j)
+                {
+                    level.energy_to_target_j = e;
+                    level.cheapest_pulse_ms = p.pulse_ms;
+                }
+            }
+            level
+        })
+        .collect();
+    SweepResult {
+        points,
+        target,
+        unit: if truth { "mm" } else { "hall δ" },
+        levels,
+        target_description: description,
+        full_scale_a: full,
+    }
+}
+
+/// Writes the sweep's CSV files and the Fig. 12 plot.
+pub fn write(result: &SweepResult, out: &Output) -> Result<()> {
+    let mut summary = Csv::new(&[
+        "current_ma",
+        "duty",
+        "pulse_ms",
+        "peak_contraction",
+        "time_to_target_s",
+        "energy_to_target_j",
+        "energy_total_j",
+        "peak_coil_c",
+        "refused",
+    ]);
+    let mut series = Csv::new(&[
+        "current_ma",
+        "pulse_ms",
+        "t_s",
+        "radius_mm",
+        "contraction_mm",
+        "temperature_c",
+        "energy_j",
+    ]);
+    let mut hall = Csv::new(&["current_ma", "pulse_ms", "t_s", "hall_counts", "hall_delta"]);
+    let mut radius = Chart::new(
+        "Radius against time (Fig. 12)",
+        "time since pulse start (s)",
+        "radius (mm)",
+    );
+    let mut hall_chart = Chart::new(
+        "Hall deflection",
+        "time since pulse start (s)",
+        "δ0 − V^(−1/3)",
+    );
+    let levels: Vec<f64> = result.levels.iter().map(|l| l.current_ma).collect();
+    for p in &result.points {
+        let name = format!("{:.0} mA, {} ms", p.current_ma, p.pulse_ms);
+        let level = levels
+            .iter()
+            .position(|&m| (m - p.current_ma).abs() < 1e-9)
+            .unwrap_or(0);
+        let same: Vec<u16> = result
+            .points
+            .iter()
+            .filter(|q| (q.current_ma - p.current_ma).abs() < 1e-9)
+            .map(|q| q.pulse_ms)
+            .collect();
+        let rgb = shade(
+            level,
+            same.iter().position(|&w| w == p.pulse_ms).unwrap_or(0),
+            same.len(),
+        );
+        match &p.run {
+            Ok(run) => {
+                let t = stats::first_crossing(&p.response(), result.target).unwrap_or(f64::NAN);
+                summary.push_text(&[
+                    format!("{}", p.current_ma),
+                    format!("{}", p.duty.fraction()),
+                    format!("{}", p.pulse_ms),
+                    format!("{}", p.peak()),
+                    format!("{t}"),
+                    format!("{}", run.energy_by(t)),
+                    format!("{}", run.energy_total()),
+                    format!("{}", run.peak_temperature()),
+                    String::new(),
+                ]);
+                if let Some(truth) = &run.truth {
+                    let r0 = truth.radius_m.first().copied().unwrap_or(f64::NAN);
+                    for k in 0..truth.t_s.len() {
+                        series.push(&[
+                            p.current_ma,
+                            f64::from(p.pulse_ms),
+                            truth.t_s[k],
+                            truth.radius_m[k] * 1000.0,
+                            (r0 - truth.radius_m[k]) * 1000.0,
+                            truth.temperature_c[k],
+                            truth.energy_j[k],
+                        ]);
+                    }
+                    radius = radius.with(Series::line(name.clone(), run.radius_mm()).colored(rgb));
+                }
+                for (&t, &c) in run.t_s.iter().zip(&run.counts) {
+                    hall.push(&[
+                        p.current_ma,
+                        f64::from(p.pulse_ms),
+                        t,
+                        f64::from(c),
+                        run.hall.deflection(f64::from(c)),
+                    ]);
+                }
+                hall_chart =
+                    hall_chart.with(Series::line(name, run.hall_deflection()).colored(rgb));
+            }
+            Err(why) => summary.push_text(&[
+                format!("{}", p.current_ma),
+                format!("{}", p.duty.fraction()),
+                format!("{}", p.pulse_ms),
+                String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
+                why.clone(),
+            ]),
+        }
+    }
+    out.csv("sweep_summary", &summary)?;
+    if !series.is_empty() {
+        out.csv("sweep_truth", &series)?;
+    }
+    out.csv("sweep_hall", &hall)?;
+    let panels = if radius.series.is_empty() {
+        vec![hall_chart]
+    } else {
+        vec![radius, hall_chart]
+    };
+    out.plot("fig12_radius_vs_time", &panels)?;
+    Ok(())
+}
+
+/// The sweep as JSON.
+pub fn sweep_json(result: &SweepResult) -> Value {
+    json!({
+        "target": result.target_description,
+        "full_scale_ma": result.full_scale_a * 1000.0,
+        "target_contraction": finite(result.target),
+        "unit": result.unit,
+        "points": result.points.iter().map(|p| {
+            let (t, e, et, pk) = match &p.run {
+                Ok(run) => {
+                    let t = stats::first_crossing(&p.response(), result.target).unwrap_or(f64::NAN);
+                    (t, run.energy_by(t), run.energy_total(), run.peak_temperature())
+                }
+                Err(_) => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+            };
+            json!({
+                "current_ma": p.current_ma, "duty": p.duty.fraction(), "pulse_ms": p.pulse_ms,
+                "peak": finite(p.peak()), "time_to_target_s": finite(t), "energy_to_target_j": finite(e),
+                "energy_total_j": finite(et), "peak_coil_c": finite(pk),
+                "refused": p.run.as_ref().err(),
+            })
+        }).collect::<Vec<_>>(),
+        "levels": result.levels.iter().map(|l| json!({
+            "current_ma": l.current_ma, "time_to_target_s": finite(l.time_to_target_s),
+            "fastest_pulse_ms": l.fastest_pulse_ms, "energy_to_target_j": finite(l.energy_to_target_j),
+            "cheapest_pulse_ms": l.cheapest_pulse_ms,
+        })).collect::<Vec<_>>(),
+        "high_current_faster": result.high_faster(),
+        "high_current_less_energy": result.high_less_energy(),
+    })
+}
+
+/// The per-point table.
+pub fn table(result: &SweepResult) -> Table {
+    let mut t = Table::new(&[
+        "drive",
+        "duty",
+        "pulse (ms)",
+        &format!("peak ({})", result.unit),
+        "t to target (s)",
+        "E to target (J)",
+        "E total (J)",
+        "hottest coil (°C)",
+    ]);
+    for p in &result.points {
+        match &p.run {
+            Ok(run) => {
+                let tt = stats::first_crossing(&p.response(), result.target).unwrap_or(f64::NAN);
+                t.row(&[
+                    format!("{:.0} mA", p.current_ma),
+                    format!("{:.3}", p.duty.fraction()),
+                    p.pulse_ms.to_string(),
+                    num(p.peak(), 2),
+                    num(tt, 3),
+                    num(run.energy_by(tt), 3),
+                    num(run.energy_total(), 3),
+                    num(run.peak_temperature(), 0),
+                ]);
+            }
+            Err(why) => t.row(&[
+                format!("{:.0} mA", p.current_ma),
+                format!("{:.3}", p.duty.fraction()),
+                p.pulse_ms.to_string(),
+                format!("refused: {why}"),
+            ]),
+        }
+    }
+    t
+}
+
+/// Runs `sweep`.
+pub fn run(ctx: &Context, args: &SweepArgs) -> Result<()> {
+    let result = run_sweep(&ctx.global, args, &ctx.out)?;
+    write(&result, &ctx.out)?;
+    if ctx.out.is_json() {
+        return ctx.out.json(&sweep_json(&result));
+    }
+    ctx.out.say(format!(
+        "Fig. 12 sweep on {} (drive levels as duty = (I/{:.0} mA)², equal Joule power)",
+        result.target_description,
+        result.full_scale_a * 1000.0
+    ));
+    ctx.out.say(table(&result));
+    ctx.out.say(format!(
+        "target contraction: {} {}",
+        num(result.target, 3),
+        result.unit
+    ));
+    let mut t = Table::new(&[
+        "drive",
+        "fastest to target (s)",
+        "with pulse (ms)",
+        "least energy to target (J)",
+        "with pulse (ms)",
+    ]);
+    for l in &result.levels {
+        t.row(&[
+            format!("{:.0} mA", l.current_ma),
+            num(l.time_to_target_s, 3),
+            l.fastest_pulse_ms.to_string(),
+            num(l.energy_to_target_j, 3),
+            l.cheapest_pulse_ms.to_string(),
+        ]);
+    }
+    ctx.out.say(t);
+    let yes_no = |b: Option<bool>| match b {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "n/a",
+    };
+    ctx.out.say(format!(
+        "highest drive faster: {}; spends less energy: {}",
+        yes_no(result.high_faster()),
+        yes_no(result.high_less_energy())
+    ));
+    ctx.out.say_written();
+    Ok(())
+}

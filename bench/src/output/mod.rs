@@ -1,0 +1,143 @@
+//! Everything a run leaves behind: tables and text on stdout (or one JSON object with `--json`),
+//! CSV files and PNG/SVG plots in the output directory, progress bars on stderr.
+
+pub mod csv;
+pub mod plot;
+pub mod table;
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+pub use self::csv::Csv;
+pub use self::plot::{Chart, Series};
+pub use self::table::Table;
+
+/// Prints a line on stdout; a closed pipe (`| head`) is not an error worth a panic.
+pub fn print_line(text: &dyn std::fmt::Display) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout().lock(), "{text}");
+}
+
+/// Where and how a command reports.
+#[derive(Debug)]
+pub struct Output {
+    dir: PathBuf,
+    json: bool,
+    quiet: bool,
+    written: Mutex<Vec<PathBuf>>,
+}
+
+impl Output {
+    /// Reports to stdout and files under `dir`.
+    pub fn new(dir: PathBuf, json: bool, quiet: bool) -> Output {
+        Output {
+            dir,
+            json,
+            quiet,
+            written: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The output directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Whether the result goes out as JSON.
+    pub fn is_json(&self) -> bool {
+        self.json
+    }
+
+    /// Whether chatter and progress are suppressed.
+    pub fn is_quiet(&self) -> bool {
+        self.quiet || self.json
+    }
+
+    /// Prints a result line (tables, summaries) unless the output is JSON.
+    pub fn say(&self, text: impl std::fmt::Display) {
+        if !self.json {
+            print_line(&text);
+        }
+    }
+
+    /// Prints chatter (what is being done) on stderr unless quiet or JSON.
+    pub fn note(&self, text: impl std::fmt::Display) {
+        if !self.is_quiet() {
+            eprintln!("{text}");
+        }
+    }
+
+    /// Prints the JSON result on stdout (only with `--json`).
+    pub fn json(&self, value: &serde_json::Value) -> Result<()> {
+        if self.json {
+            let text =
+                serde_json::to_string_pretty(value).context("cannot encode the JSON result")?;
+            print_line(&text);
+        }
+        Ok(())
+    }
+
+    /// Writes a CSV file `name.csv` in the output directory.
+    pub fn csv(&self, name: &str, csv: &Csv) -> Result<PathBuf> {
+        let path = csv.save(&self.dir, name)?;
+        self.files().push(path.clone());
+        Ok(path)
+    }
+
+    /// Writes `stem.png` and `stem.svg` in the output directory.
+    pub fn plot(&self, stem: &str, panels: &[Chart]) -> Result<()> {
+        let paths = plot::save(&self.dir, stem, panels)?;
+        self.files().extend(paths);
+        Ok(())
+    }
+
+    fn files(&self) -> std::sync::MutexGuard<'_, Vec<PathBuf>> {
+        self.written
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Every file written so far.
+    pub fn written(&self) -> Vec<PathBuf> {
+        self.files().clone()
+    }
+
+    /// Prints where the files went (unless JSON).
+    pub fn say_written(&self) {
+        let files = self.written();
+        if !files.is_empty() {
+            self.say(format!(
+                "wrote {} files to {}",
+                files.len(),
+                self.dir.display()
+            ));
+        }
+    }
+
+    /// A progress bar of `len` steps on stderr; hidden with --json/--quiet or when stdout is not
+    /// a terminal.
+    pub fn progress(&self, len: u64, message: &str) -> ProgressBar {
+        let visible =
+            !self.is_quiet() && std::io::stdout().is_terminal() && std::io::stderr().is_terminal();
+        let bar = if visible {
+            ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        if let Ok(style) =
+            ProgressStyle::with_template("{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise}")
+        {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(message.to_string());
+        if visible {
+            bar.enable_steady_tick(Duration::from_millis(200));
+        }
+        bar
+    }
+}

@@ -1,0 +1,376 @@
+//! Closed-loop calibration of the pulse interval (paper §IV-B, Figs. 18–19).
+//!
+//! The paper trades deflection against energy with the objective
+//! `f_obj(τ) = (1 − τ/t_max)·δ(τ)`, `t_max = 2 s`, where `τ` is the on-time of a pulse and `δ`
+//! the segment's deflection read from its hall sensor through `δ = V^(−1/3) − δ0` (the sensor
+//! voltage falls off with roughly the cube of the magnet distance; `δ0` is the value at rest).
+//! [`steepest_descent`] finds the best `τ` on a live target — a board or the emulator, the same
+//! code — by trials:
+//!
+//! 1. wait until the coil has cooled and the reading is back at rest (bounded), and take the
+//!    rest reading (`δ0`);
+//! 2. subscribe to the channel's hall reading, apply one pulse of `τ` at the spec's duty (an
+//!    open-loop `Pulse`, or a `ClosedLoopPulse` with an unreachable target capped at `τ`), and
+//!    record the peak deflection `|V^(−1/3) − δ0|` during the pulse and a window after it
+//!    (the sign depends on which way the magnet is mounted, so the magnitude is used);
+//! 3. `f_obj = (1 − τ/t_max)·δ`.
+//!
+//! Each iteration estimates the gradient `df/dτ` by central finite differences (two trials at
+//! `τ ± h`) and takes a steepest-ascent step on `f_obj` — the paper calls it steepest descent
+//! on the cost `−f_obj`. The step length follows a sign rule that converges on a noisy
+//! objective: it grows by 20 % while the gradient keeps its sign and halves when the sign flips
+//! (the optimum was stepped over); the run has converged when the step falls below the
+//! tolerance.
+//!
+//! ```
+//! use meshworm_driver::calibrate::deflection;
+//! // at rest the deflection is zero; a larger hall voltage (magnet closer) gives δ > 0
+//! assert_eq!(deflection(600.0, 600.0, 5.0, 1023), 0.0);
+//! assert!(deflection(700.0, 600.0, 5.0, 1023) > 0.0);
+//! ```
+
+use std::time::Duration;
+
+use meshworm_protocol::{ClosedLoopPulse, Duty, SensorWindow, Subscription};
+
+use crate::client::Meshworm;
+use crate::error::Error;
+use crate::transport::Transport;
+
+/// How a trial drives the coil.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrialDrive {
+    /// An open-loop `Pulse` of `τ`.
+    #[default]
+    Pulse,
+    /// A `ClosedLoopPulse` with an unreachable target and `max_on = τ` (the board's closed-loop
+    /// machinery times the pulse).
+    ClosedLoop,
+}
+
+/// What to calibrate and how.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationSpec {
+    /// MOSFET channel (its hall sensor is the ADC channel of the same number).
+    pub channel: u8,
+    /// Drive level of the trial pulses.
+    pub duty: Duty,
+    /// How the pulse is applied.
+    pub drive: TrialDrive,
+    /// `t_max` of the objective (the paper: 2 s).
+    pub t_max: Duration,
+    /// First pulse interval.
+    pub start: Duration,
+    /// First step length.
+    pub step: Duration,
+    /// Finite-difference half-width `h`.
+    pub gradient_step: Duration,
+    /// Convergence: stop when the step length falls below this.
+    pub tolerance: Duration,
+    /// Most iterations.
+    pub max_iterations: u32,
+    /// How long after the pulse ends the peak is still searched for.
+    pub observe_after: Duration,
+    /// Telemetry period while a trial is observed.
+    pub sample_period: Duration,
+    /// Least time between the end of one trial and the next pulse (cooling).
+    pub cool_min: Duration,
+    /// Longest extra wait for the reading to return to rest.
+    pub cool_timeout: Duration,
+    /// A reading within this many counts of the rest reading counts as back at rest.
+    pub rest_tolerance_counts: f64,
+    /// ADC reference voltage (V = counts / full scale · V_ref).
+    pub adc_reference_v: f64,
+}
+
+impl CalibrationSpec {
+    /// The paper's setting (t_max = 2 s) on `channel` at `duty`, with step sizes that suit the
+    /// NiTi coil's time scales: start 1 s, first step 200 ms, h = 40 ms, tolerance 10 ms,
+    /// 20 iterations, 3 s cooling between trials, V_ref = 5 V.
+    pub fn paper(channel: u8, duty: Duty) -> CalibrationSpec {
+        CalibrationSpec {
+            channel,
+            duty,
+            drive: TrialDrive::Pulse,
+            t_max: Duration::from_secs(2),
+            start: Duration::from_millis(1000),
+            step: Duration::from_millis(200),
+            gradient_step: Duration::from_millis(40),
+            tolerance: Duration::from_millis(10),
+            max_iterations: 20,
+            observe_after: Duration::from_millis(600),
+            sample_period: Duration::from_millis(10),
+            cool_min: Duration::from_secs(3),
+            cool_timeout: Duration::from_secs(10),
+            rest_tolerance_counts: 3.0,
+            adc_reference_v: 5.0,
+        }
+    }
+}
+
+/// One iteration of the descent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Iteration {
+    /// Pulse interval τ of this iteration, milliseconds.
+    pub tau_ms: f64,
+    /// Deflection δ at τ (arbitrary units of the hall law).
+    pub delta: f64,
+    /// `f_obj(τ) = (1 − τ/t_max)·δ`.
+    pub f_obj: f64,
+    /// Finite-difference gradient `df_obj/dτ`, per millisecond.
+    pub gradient: f64,
+    /// Step taken to the next τ, milliseconds (signed).
+    pub step_ms: f64,
+}
+
+/// The result of [`steepest_descent`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// The optimal pulse interval found, milliseconds.
+    pub optimum_ms: f64,
+    /// `f_obj` at the optimum (last evaluated).
+    pub f_obj: f64,
+    /// Whether the step fell below the tolerance (else the iteration cap ended it).
+    pub converged: bool,
+    /// Every iteration, in order.
+    pub path: Vec<Iteration>,
+    /// Pulses applied in total.
+    pub trials: u32,
+}
+
+/// Why a calibration failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// A board call failed.
+    #[error("board: {0}")]
+    Board(#[from] Error),
+    /// The spec is unusable.
+    #[error("bad calibration spec: {0}")]
+    Spec(String),
+    /// A trial saw no hall reading at all (telemetry lost or sensor dead).
+    #[error("no hall reading during the trial at {tau_ms} ms")]
+    NoReading {
+        /// The trial's τ.
+        tau_ms: f64,
+    },
+}
+
+/// The hall law of the paper: `|V^(−1/3) − δ0|` with `V = counts/full_scale·V_ref` and `δ0`
+/// from the reading at rest. Readings are floored at one count (no division by zero).
+pub fn deflection(counts: f64, rest_counts: f64, adc_reference_v: f64, full_scale: u16) -> f64 {
+    let volts = |c: f64| c.max(1.0) / f64::from(full_scale.max(1)) * adc_reference_v;
+    let delta0 = volts(rest_counts).powf(-1.0 / 3.0);
+    (volts(counts).powf(-1.0 / 3.0) - delta0).abs()
+}
+
+/// The objective `(1 − τ/t_max)·δ`.
+pub fn objective(tau: Duration, t_max: Duration, delta: f64) -> f64 {
+    (1.0 - tau.as_secs_f64() / t_max.as_secs_f64()) * delta
+}
+
+struct Runner<'a, T: Transport> {
+    board: &'a Meshworm<T>,
+    spec: &'a CalibrationSpec,
+    full_scale: u16,
+    trials: u32,
+}
+
+impl<T: Transport> Runner<'_, T> {
+    fn rest_reading(&self) -> Result<f64, Error> {
+        let mut sum = 0.0;
+        for _ in 0..4 {
+            sum += f64::from(self.board.read_sensor(self.spec.channel)?);
+        }
+        Ok(sum / 4.0)
+    }
+
+    /// Cools for `cool_min`, then waits (bounded) until two readings 100 ms apart agree within
+    /// the tolerance; returns the rest reading.
+    fn wait_for_rest(&self) -> Result<f64, Error> {
+        self.board.sleep(self.spec.cool_min)?;
+        let deadline = self.board.now() + self.spec.cool_timeout;
+        let mut last = self.rest_reading()?;
+        while self.board.now() < deadline {
+            self.board.sleep(Duration::from_millis(100))?;
+            let now = self.rest_reading()?;
+            if (now - last).abs() <= self.spec.rest_tolerance_counts {
+                return Ok(now);
+            }
+            last = now;
+        }
+        Ok(last)
+    }
+
+    /// One trial: the peak deflection after a pulse of `tau`.
+    fn trial(&mut self, tau: Duration) -> Result<f64, CalibrationError> {
+        let spec = self.spec;
+        let rest = self.wait_for_rest()?;
+        let period_ms = u16::try_from(spec.sample_period.as_millis())
+            .unwrap_or(u16::MAX)
+            .max(1);
+        self.board.subscribe(&Subscription {
+            period_ms,
+            sensors: SensorWindow {
+                first: spec.channel,
+                count: 1,
+            },
+            channels_first: spec.channel,
+        })?;
+        let _stale = self.board.take_telemetry();
+        let tau_ms = u16::try_from(tau.as_millis())
+            .map_err(|_| CalibrationError::Spec("τ above 65 s".into()))?;
+        self.trials += 1;
+        match spec.drive {
+            TrialDrive::Pulse => {
+                self.board.pulse(spec.channel, tau, spec.duty)?;
+                self.board.sleep(tau + spec.observe_after)?;
+            }
+            TrialDrive::ClosedLoop => {
+                self.board.closed_loop_pulse(&ClosedLoopPulse {
+                    channel: spec.channel,
+                    target_counts: u16::MAX,
+                    max_on_ms: tau_ms,
+                    duty: spec.duty,
+                })?;
+                self.board.sleep(spec.observe_after)?;
+            }
+        }
+        self.board.unsubscribe()?;
+        let counts: Vec<f64> = self
+            .board
+            .take_telemetry()
+            .iter()
+            .filter_map(|t| t.counts.as_slice().first().map(|&c| f64::from(c)))
+            .collect();
+        if counts.is_empty() {
+            return Err(CalibrationError::NoReading {
+                tau_ms: f64::from(tau_ms),
+            });
+        }
+        // 3-sample moving average against sensor noise, then the peak.
+        let smoothed: Vec<f64> = if counts.len() < 3 {
+            counts
+        } else {
+            counts
+                .windows(3)
+                .map(|w| w.iter().sum::<f64>() / 3.0)
+                .collect()
+        };
+        let peak = smoothed
+            .iter()
+            .map(|&c| deflection(c, rest, spec.adc_reference_v, self.full_scale))
+            .fold(0.0_f64, f64::max);
+        Ok(peak)
+    }
+
+    fn f(&mut self, tau: Duration) -> Result<(f64, f64), CalibrationError> {
+        let delta = self.trial(tau)?;
+        Ok((delta, objective(tau, self.spec.t_max, delta)))
+    }
+}
+
+/// Runs the steepest-descent calibration (see the [module docs](self)) on a live target.
+///
+/// The channel is left off and telemetry unsubscribed afterwards, also on error (best effort).
+///
+/// # Errors
+/// [`CalibrationError::Spec`] for an unusable spec (e.g. `t_max` above the board's
+/// `max_on_ms`), [`CalibrationError::Board`] for a failed call, [`CalibrationError::NoReading`].
+///
+/// ```no_run
+/// use meshworm_driver::calibrate::{steepest_descent, CalibrationSpec};
+/// use meshworm_driver::Meshworm;
+/// use meshworm_protocol::Duty;
+/// let board = Meshworm::builder().port("/dev/ttyUSB0").open()?;
+/// let result = steepest_descent(&board, &CalibrationSpec::paper(0, Duty::from_permille(250).unwrap()))?;
+/// println!("optimum τ = {:.0} ms after {} iterations", result.optimum_ms, result.path.len());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn steepest_descent<T: Transport>(
+    board: &Meshworm<T>,
+    spec: &CalibrationSpec,
+) -> Result<Calibration, CalibrationError> {
+    let result = run(board, spec);
+    let _ = board.channel_off(spec.channel);
+    let _ = board.unsubscribe();
+    result
+}
+
+fn run<T: Transport>(
+    board: &Meshworm<T>,
+    spec: &CalibrationSpec,
+) -> Result<Calibration, CalibrationError> {
+    let info = board.info();
+    let limits = board.limits();
+    if spec.t_max.is_zero() || spec.gradient_step.is_zero() || spec.step.is_zero() {
+        return Err(CalibrationError::Spec(
+            "t_max, step and gradient_step must be > 0".into(),
+        ));
+    }
+    let h = spec.gradient_step.as_secs_f64() * 1e3;
+    let lowest = h + 1.0;
+    let highest = (spec.t_max.as_secs_f64() * 1e3).min(f64::from(limits.max_on_ms)) - h - 1.0;
+    if highest <= lowest {
+        return Err(CalibrationError::Spec(format!(
+            "no room for τ ± h in (0, min(t_max, max_on = {} ms))",
+            limits.max_on_ms
+        )));
+    }
+    let full_scale =
+        u16::try_from((1u32 << u32::from(info.adc_bits.clamp(1, 16))) - 1).unwrap_or(u16::MAX);
+    let mut runner = Runner {
+        board,
+        spec,
+        full_scale,
+        trials: 0,
+    };
+    let ms = |x: f64| Duration::from_secs_f64(x.round().max(1.0) / 1e3);
+
+    let mut tau = (spec.start.as_secs_f64() * 1e3).clamp(lowest, highest);
+    let mut step = spec.step.as_secs_f64() * 1e3;
+    let tolerance = spec.tolerance.as_secs_f64() * 1e3;
+    let mut path = Vec::new();
+    let mut last_sign = 0.0;
+    let mut converged = false;
+    for _ in 0..spec.max_iterations.max(1) {
+        let (delta, f_obj) = runner.f(ms(tau))?;
+        let (_, f_plus) = runner.f(ms(tau + h))?;
+        let (_, f_minus) = runner.f(ms(tau - h))?;
+        let gradient = (f_plus - f_minus) / (2.0 * h);
+        let sign = if gradient > 0.0 {
+            1.0
+        } else if gradient < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        if last_sign != 0.0 && sign != last_sign {
+            step *= 0.5;
+        } else if last_sign != 0.0 {
+            step *= 1.2;
+        }
+        last_sign = sign;
+        let next = (tau + sign * step).clamp(lowest, highest);
+        let step_ms = next - tau;
+        path.push(Iteration {
+            tau_ms: tau,
+            delta,
+            f_obj,
+            gradient,
+            step_ms,
+        });
+        if step < tolerance || sign == 0.0 {
+            converged = true;
+            break;
+        }
+        tau = next;
+    }
+    let last = path.last().copied();
+    Ok(Calibration {
+        optimum_ms: last.map_or(tau, |it| it.tau_ms + it.step_ms),
+        f_obj: last.map_or(0.0, |it| it.f_obj),
+        converged,
+        path,
+        trials: runner.trials,
+    })
+}

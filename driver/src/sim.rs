@@ -1,0 +1,104 @@
+//! `SimTransport` (feature `sim`): the emulator in-process, in virtual time.
+
+use std::time::Duration;
+
+use meshworm_sim::scene::{Scene, SceneError};
+use meshworm_sim::{SharedSim, Sim, SimError, SimPort};
+
+use crate::transport::{Clock, Transport, TransportError};
+
+/// Why an emulated board could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SimSetupError {
+    /// The scene could not be loaded.
+    #[error("scene: {0}")]
+    Scene(#[from] SceneError),
+    /// The board could not be built.
+    #[error("emulated board: {0}")]
+    Sim(#[from] SimError),
+}
+
+/// The emulator as a [`Transport`]: a [`SimPort`] onto a [`SharedSim`], in **virtual time**.
+///
+/// `recv` advances the emulated board (firmware, peripherals, physics) until bytes arrive or
+/// its timeout elapses on the virtual clock; it never sleeps on the wall clock, so a test of a
+/// 10 s gait runs as fast as the physics computes. Keep a clone of the [`SharedSim`] for
+/// ground truth (gate states, temperatures, firmware counters) — never through the protocol.
+///
+/// ```
+/// use std::time::Duration;
+/// use meshworm_driver::{Meshworm, SimTransport, Transport};
+///
+/// let (transport, sim) = SimTransport::builtin("pins-only", 5)?;
+/// let board = Meshworm::builder().transport(transport).open()?;
+/// board.sleep(Duration::from_secs(2))?; // two virtual seconds, watchdog fed
+/// assert!(board.now() >= Duration::from_secs(2));
+/// assert_eq!(meshworm_sim::link::lock_sim(&sim).now(), board.now());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct SimTransport {
+    port: SimPort,
+}
+
+impl SimTransport {
+    /// A transport on an existing port.
+    pub fn new(port: SimPort) -> SimTransport {
+        SimTransport { port }
+    }
+
+    /// A transport onto a shared board.
+    pub fn from_sim(sim: SharedSim) -> SimTransport {
+        SimTransport {
+            port: SimPort::new(sim),
+        }
+    }
+
+    /// Builds a board for `scene` with noise seed `seed`; returns the transport and a handle
+    /// on the board for ground truth.
+    ///
+    /// # Errors
+    /// [`SimSetupError::Sim`] if the board cannot be built for the scene.
+    pub fn for_scene(scene: &Scene, seed: u64) -> Result<(SimTransport, SharedSim), SimSetupError> {
+        let sim = meshworm_sim::shared(Sim::new(scene, seed)?);
+        Ok((SimTransport::from_sim(sim.clone()), sim))
+    }
+
+    /// As [`SimTransport::for_scene`] with a built-in scene (`"paper"`, `"pins-only"`, …).
+    ///
+    /// # Errors
+    /// [`SimSetupError::Scene`] for an unknown name, [`SimSetupError::Sim`].
+    pub fn builtin(scene: &str, seed: u64) -> Result<(SimTransport, SharedSim), SimSetupError> {
+        SimTransport::for_scene(&Scene::builtin(scene)?, seed)
+    }
+
+    /// The board behind the transport.
+    pub fn sim(&self) -> &SharedSim {
+        self.port.sim()
+    }
+}
+
+impl Transport for SimTransport {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        self.port.write(bytes);
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+        self.port.read(buf, timeout).map_err(|e| {
+            TransportError::Io(std::io::Error::other(format!("emulated board failed: {e}")))
+        })
+    }
+
+    fn now(&self) -> Duration {
+        self.port.now()
+    }
+
+    fn reopen(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
+
+    fn clock(&self) -> Clock {
+        Clock::Virtual
+    }
+}

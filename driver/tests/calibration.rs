@@ -1,0 +1,73 @@
+//! Done-when 5: the closed-loop calibration (paper §IV-B) converges on the paper scene and
+//! prints its optimum and path. The drive level is the one the paper scene states in its
+//! `[calibration]` section; the optimum comes from the emulator's model.
+#![cfg(feature = "sim")]
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::time::Duration;
+
+use meshworm_driver::calibrate::{CalibrationSpec, TrialDrive, steepest_descent};
+use meshworm_driver::{Meshworm, SimTransport};
+use meshworm_protocol::Duty;
+use meshworm_sim::scene::Scene;
+
+/// The paper's reported optimum, for the printed comparison only.
+const PAPER_TAU_MS: f64 = 680.0;
+
+#[test]
+fn calibration_converges_on_the_paper_scene() {
+    let scene = Scene::builtin("paper").unwrap();
+    let section = scene
+        .calibration
+        .clone()
+        .expect("the paper scene states its calibration drive");
+    let duty = Duty::from_fraction(section.duty as f32).unwrap();
+    let seed = 19;
+    let (transport, sim) = SimTransport::for_scene(&scene, seed).unwrap();
+    let board = Meshworm::builder().transport(transport).open().unwrap();
+    let mut spec = CalibrationSpec::paper(0, duty);
+    spec.t_max = Duration::from_secs_f64(section.t_max_s);
+    let result = steepest_descent(&board, &spec).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+    println!("seed {seed}, duty {duty}, t_max {:?}", spec.t_max);
+    println!(
+        "{:>4} {:>9} {:>10} {:>10} {:>12} {:>9}",
+        "iter", "tau_ms", "delta", "f_obj", "df/dtau", "step_ms"
+    );
+    for (i, it) in result.path.iter().enumerate() {
+        println!(
+            "{i:>4} {:>9.1} {:>10.5} {:>10.5} {:>12.3e} {:>9.1}",
+            it.tau_ms, it.delta, it.f_obj, it.gradient, it.step_ms
+        );
+    }
+    println!(
+        "optimum tau = {:.0} ms (paper: ~{PAPER_TAU_MS:.0} ms), converged {}, {} trials, {:?} virtual",
+        result.optimum_ms,
+        result.converged,
+        result.trials,
+        board.now()
+    );
+    assert!(result.converged, "seed {seed}: {result:?}");
+    assert!(
+        result.optimum_ms > 50.0 && result.optimum_ms < 1950.0,
+        "interior optimum"
+    );
+    // converged: the last steps are below the tolerance scale and f_obj near the best seen
+    let best = result
+        .path
+        .iter()
+        .map(|it| it.f_obj)
+        .fold(f64::MIN, f64::max);
+    assert!(
+        result.f_obj >= 0.9 * best,
+        "ends near the best objective seen: {} vs {best}",
+        result.f_obj
+    );
+    // the board is safe afterwards
+    assert!(
+        meshworm_sim::link::lock_sim(&sim)
+            .gate_duties()
+            .iter()
+            .all(|&d| d == 0.0)
+    );
+    let _ = TrialDrive::ClosedLoop;
+}

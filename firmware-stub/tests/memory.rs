@@ -1,0 +1,36 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+//! The firmware's own state must fit the ATmega88PA's SRAM budget.
+
+use meshworm_firmware::{Firmware, NoAdc, OnOff};
+
+struct Pin;
+impl embedded_hal::digital::ErrorType for Pin {
+    type Error = core::convert::Infallible;
+}
+impl embedded_hal::digital::OutputPin for Pin {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+#[test]
+fn state_fits_512_bytes_for_8_channels() {
+    let size = Firmware::<OnOff<Pin>, NoAdc, 8>::state_size();
+    println!(
+        "firmware state for 8 channels: {size} bytes (host build, usize = {} bytes)",
+        size_of::<usize>()
+    );
+    assert!(size <= 512, "state is {size} bytes");
+}
+
+#[test]
+fn state_size_scales_with_channels() {
+    let s8 = Firmware::<OnOff<Pin>, NoAdc, 8>::state_size();
+    let s256 = Firmware::<OnOff<Pin>, NoAdc, 256>::state_size();
+    println!("firmware state for 256 channels: {s256} bytes");
+    assert!(s256 > s8);
+    assert_eq!((s256 - s8) % 248, 0, "per-channel state is a fixed size");
+}

@@ -1,0 +1,547 @@
+//! Physics of the Meshworm: supply → coil current → NiTi heating and phase → coil force →
+//! segment radius and length → tendons → ground → body motion; hall sensors.
+//!
+//! [`World`] builds only the models its [`Scene`] asks for ([`Scene::active_models`]) and
+//! advances them in virtual time; the board calls [`World::advance`] at every switching
+//! instant with the gate duties held over the interval.
+//!
+//! # What is dynamic and what is quasi-static
+//!
+//! * **Dynamic (ODE)**: the wire temperature of every coil, and with rate-based kinetics its
+//!   martensite fraction ([`thermal`]). These carry the time scales that matter: ≈ 0.2 s to heat
+//!   at 400 mA, ≈ 2 s to cool back to martensite.
+//! * **Discrete state**: the hysteresis branch (heating/cooling and the reversal point),
+//!   changed only at step boundaries with a dead band.
+//! * **Quasi-static (algebraic, solved each step)**: coil force, mesh elasticity, the tendon
+//!   constraint Σ lᵢ = L_total with its Lagrange multiplier, ground contact and friction
+//!   ([`mechanics`], [`ground`]). Inertia of coil and segment (7–17 ms) and the mm/s speeds
+//!   make the force balance hold at every instant to a very good approximation; solving it
+//!   removes that stiffness instead of integrating it.
+//! * **Diagnostic**: the mesh temperature at the coil contact (first-order lag of the wire's
+//!   excess temperature), used for the glass-transition check; it does not feed back.
+//!
+//! Not modelled (documented simplifications): the stress dependence of the transformation
+//! temperatures (Clausius–Clapeyron), the temperature coefficient of resistance within a phase,
+//! heat conduction along the wire to the leads, axial bending of the mesh between segments
+//! (the rhombus profile is output only).
+//!
+//! # Coordinates
+//!
+//! Segment 0 is the head segment; segment indices grow towards the tail. The x axis points
+//! forward; `Truth::body_position_m` is the position of the head end of segment 0, and
+//! `SegmentTruth::position_m` is the centre of the segment. A gait whose contraction wave runs
+//! from segment 0 to the tail (the firmware's slot order) moves the body towards the head —
+//! retrograde peristalsis as in earthworms: this comes out of the friction model, it is not
+//! imposed.
+//!
+//! # FITTING
+//!
+//! The parameters with no public source were fitted, by hand, against the paper's figures with
+//! the test-only gait schedule ([`schedule`]), in this order; `scenes/paper.toml` states each
+//! value beside its key:
+//!
+//! 1. `coil.wraps = 2`: physics.md's coil geometry (0.65 m of wire, ≈ 690 turns, ≈ 82 Ω)
+//!    has a solid length of 69 mm, the full circumference: a coil wrapped once could not
+//!    contract. Two wraps keep the wire length (and the 82 Ω) with a pitch of 2·d at rest.
+//! 2. `coil.austenite_free_fraction` and `coil.transformation_shear_strain`: chosen so that the
+//!    fully martensitic coil is just slack at the rest radius (free length ≈ 1.02 × the rest
+//!    coil length) and the austenite free length gives a radius change of ≈ 2 mm on a free
+//!    segment (segment-bench).
+//! 3. `mesh.braid_turns` (N) and `mesh.radial_stiffness_n_m`: N sets how much length a radius
+//!    change buys (eq. 2); N and the mesh stiffness were adjusted together until the short-wave
+//!    gait's mean length change δ (max − min of each segment's length per cycle, averaged over
+//!    segments and the last 10 of 20 cycles) came out near the paper's; the braid angle at rest
+//!    is then ≈ 52°, close to the 54.7° of maximum volume a braided sleeve relaxes to.
+//! 4. `ground.contact_stiffness_n_m` / `ground.body_weight_n`: only their ratio (a contact
+//!    compliance length) matters; it decides how evenly nearly-equal segments share the load,
+//!    and so how much the anchors slip. Adjusted until the short-wave speed came out near the
+//!    paper's, then left alone; μ cancels out of the quasi-static translation.
+//! 5. `calibration.duty`: the duty at which a single free segment's f_obj optimum lies inside
+//!    the paper's range (checked by `physics_calibration` test with its own search).
+//!
+//! The speed gap below eq. 6 is not fitted: it comes from segments that have not recovered
+//! their length when the next contraction arrives (the coil still partly austenitic resists
+//! the tendon's induced shortening), and from anchors slipping where the normal load is shared
+//! by segments whose centres move differently.
+
+pub mod ground;
+pub mod hall;
+pub mod mechanics;
+pub mod schedule;
+pub mod thermal;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::numerics::{Counters, Method};
+use crate::scene::{PwmMode, Scene};
+use ground::Ground;
+use hall::Hall;
+use mechanics::{Mechanics, MechanicsFailure, SegmentModel};
+use thermal::{CoilState, WireModel};
+
+/// A physics failure; every caller must treat the channels as off.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PhysicsError {
+    /// The gate slice does not match the channel count.
+    #[error("expected {expected} gate duties, got {got}")]
+    GateCount {
+        /// Channels of the world.
+        expected: usize,
+        /// Duties given.
+        got: usize,
+    },
+    /// A gate duty outside [0, 1] or not finite.
+    #[error("gate duty of channel {channel} is {duty}, outside [0, 1]")]
+    GateDuty {
+        /// Channel.
+        channel: usize,
+        /// Offending duty.
+        duty: f64,
+    },
+    /// `advance` was asked to go back in time.
+    #[error("cannot advance from t = {now_s} s back to {until_s} s")]
+    TimeReversed {
+        /// Current time.
+        now_s: f64,
+        /// Requested time.
+        until_s: f64,
+    },
+    /// The state became NaN or infinite.
+    #[error("non-finite state in segment {segment} at t = {time_s} s")]
+    NonFinite {
+        /// Time.
+        time_s: f64,
+        /// Segment.
+        segment: usize,
+    },
+    /// A kinematic argument left its domain (a model error, not rounding).
+    #[error("kinematic domain violated at t = {time_s} s in segment {segment}: {what} = {value}")]
+    Domain {
+        /// Time.
+        time_s: f64,
+        /// Segment.
+        segment: usize,
+        /// Which argument.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The tendon/force-balance Newton did not converge.
+    #[error("mechanics did not converge at t = {time_s} s after {iterations} iterations (constraint residual {residual_m} m)")]
+    NoConvergence {
+        /// Time.
+        time_s: f64,
+        /// Iterations.
+        iterations: u32,
+        /// Residual of Σ lᵢ − L.
+        residual_m: f64,
+    },
+    /// A segment lost its axial stiffness under the tendon load.
+    #[error("segment {segment} snapped through under the tendon load at t = {time_s} s")]
+    SnapThrough {
+        /// Time.
+        time_s: f64,
+        /// Segment.
+        segment: usize,
+    },
+    /// The scene cannot be built into a world.
+    #[error("scene `{scene}` cannot be simulated: {message}")]
+    Scene {
+        /// Scene name.
+        scene: String,
+        /// Why.
+        message: String,
+    },
+}
+
+impl PhysicsError {
+    fn from_mechanics(f: MechanicsFailure, time_s: f64) -> PhysicsError {
+        match f {
+            MechanicsFailure::NoConvergence { iterations, residual_m } => {
+                PhysicsError::NoConvergence { time_s, iterations, residual_m }
+            }
+            MechanicsFailure::SnapThrough { segment } => PhysicsError::SnapThrough { time_s, segment },
+            MechanicsFailure::Domain { segment, what, value } => PhysicsError::Domain { time_s, segment, what, value },
+        }
+    }
+}
+
+/// Ground truth of one segment.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentTruth {
+    /// Wire temperature (°C).
+    pub temperature_c: f64,
+    /// Martensite fraction ξ.
+    pub martensite_fraction: f64,
+    /// Radius (m).
+    pub radius_m: f64,
+    /// Length (m).
+    pub length_m: f64,
+    /// Position of the segment centre (m, x forward).
+    pub position_m: f64,
+    /// Coil current (A, RMS over PWM).
+    pub current_a: f64,
+    /// Joule power (W, averaged over PWM).
+    pub power_w: f64,
+    /// Electrical energy drawn by this coil (J).
+    pub energy_j: f64,
+    /// Coil tension (N).
+    pub coil_tension_n: f64,
+    /// Normal load on the ground (N).
+    pub normal_load_n: f64,
+    /// Mesh temperature at the coil contact (°C; ambient if not modelled).
+    pub mesh_temperature_c: f64,
+    /// Highest wire temperature so far (°C).
+    pub peak_temperature_c: f64,
+}
+
+/// Ground-truth snapshot.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Truth {
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Per segment (segment 0 = head).
+    pub segments: Vec<SegmentTruth>,
+    /// Position of the head end of the body (m, x forward).
+    pub body_position_m: f64,
+    /// Electrical energy drawn so far (∫ I²R dt over all coils, J).
+    pub energy_j: f64,
+    /// Σ lᵢ (m).
+    pub tendon_length_m: f64,
+    /// Tendon tension (N).
+    pub tendon_tension_n: f64,
+    /// Hottest mesh contact so far (°C; ambient if not modelled).
+    pub mesh_temperature_max_c: f64,
+}
+
+/// Energy bookkeeping over all coils since the start (J).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EnergyBalance {
+    /// ∫ I²R dt.
+    pub input_j: f64,
+    /// m·c·(T − T₀).
+    pub stored_j: f64,
+    /// ∫ h·A·(T − T_amb) dt.
+    pub convected_j: f64,
+    /// m·L·(ξ₀ − ξ): heat absorbed by the transformation.
+    pub latent_j: f64,
+}
+
+impl EnergyBalance {
+    /// input − stored − convected − latent.
+    pub fn residual_j(&self) -> f64 {
+        self.input_j - self.stored_j - self.convected_j - self.latent_j
+    }
+}
+
+/// The simulated robot.
+#[derive(Debug, Clone)]
+pub struct World {
+    time: f64,
+    channels: usize,
+    adc_channels: usize,
+    wire: Option<WireModel>,
+    coils: Vec<CoilState>,
+    mechanics: Option<Mechanics>,
+    ground: Option<Ground>,
+    hall: Option<Hall>,
+    constant_counts: Option<u16>,
+    method: Method,
+    max_step: f64,
+    max_dt_k: Option<f64>,
+    pwm_switched: Option<f64>,
+    xis: Vec<f64>,
+    solved_xis: Vec<f64>,
+    radii_before: Vec<f64>,
+    counters: Counters,
+    ambient_c: f64,
+}
+
+impl World {
+    /// Builds the models the scene needs; `seed` drives all noise.
+    ///
+    /// # Errors
+    /// [`PhysicsError::Scene`] if the initial equilibrium cannot be found.
+    pub fn new(scene: &Scene, seed: u64) -> Result<World, PhysicsError> {
+        let n = scene.segments();
+        let ambient = scene.environment.ambient_c;
+        let t0 = scene.environment.initial_temperature_c.unwrap_or(ambient);
+        let wire = match (&scene.wire, &scene.supply) {
+            (Some(w), Some(s)) => Some(WireModel::new(w, s, scene.phase.as_ref(), scene.mesh_thermal.as_ref(), ambient)),
+            _ => None,
+        };
+        let coils = match &wire {
+            Some(w) => vec![w.initial_state(t0); n],
+            None => Vec::new(),
+        };
+        let xis: Vec<f64> = coils.iter().map(|c| c.xi).collect();
+        let mut mechanics = match (&scene.mesh, &scene.coil, &scene.wire, scene.has_mechanics()) {
+            (Some(m), Some(c), Some(w), true) => {
+                let model = SegmentModel::new(m, c, w);
+                let tendon = scene
+                    .tendons
+                    .as_ref()
+                    .map(|t| t.total_length_m.unwrap_or(m.rest_length_m * n as f64));
+                Some(Mechanics::new(model, n, tendon, scene.numerics.newton_tolerance, scene.numerics.newton_max_iterations))
+            }
+            _ => None,
+        };
+        if let Some(m) = mechanics.as_mut() {
+            m.solve(&xis).map_err(|f| PhysicsError::Scene {
+                scene: scene.name.clone(),
+                message: PhysicsError::from_mechanics(f, 0.0).to_string(),
+            })?;
+        }
+        let ground = match (&scene.ground, &mechanics) {
+            (Some(g), Some(m)) => {
+                let mut ground = Ground::new(n, g.body_weight_n, g.contact_stiffness_n_m, g.friction_coefficient, &m.lengths);
+                ground.share_load(&m.radii);
+                Some(ground)
+            }
+            _ => None,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (hall, constant_counts) = match &scene.hall {
+            Some(h) => match h.constant_counts {
+                Some(c) => (None, Some(c)),
+                None => {
+                    let r0 = scene.mesh.as_ref().map(|m| m.rest_radius_m).unwrap_or(0.011);
+                    let stream = ChaCha8Rng::from_rng(&mut rng).map_err(|e| PhysicsError::Scene {
+                        scene: scene.name.clone(),
+                        message: e.to_string(),
+                    })?;
+                    (Some(Hall::new(h, r0, stream)), None)
+                }
+            },
+            None => (None, None),
+        };
+        let radii_before = mechanics.as_ref().map(|m| m.radii.clone()).unwrap_or_default();
+        Ok(World {
+            time: 0.0,
+            channels: n,
+            adc_channels: scene.board.adc_channels,
+            wire,
+            coils,
+            mechanics,
+            ground,
+            hall,
+            constant_counts,
+            method: scene.numerics.method.into(),
+            max_step: scene.numerics.max_step_s,
+            max_dt_k: scene.numerics.max_temperature_step_k,
+            pwm_switched: match scene.supply.as_ref().map(|s| s.pwm) {
+                Some(PwmMode::Switched) => Some(scene.board.pwm_hz),
+                _ => None,
+            },
+            solved_xis: xis.clone(),
+            xis,
+            radii_before,
+            counters: Counters::default(),
+            ambient_c: ambient,
+        })
+    }
+
+    /// Overrides the integrator (the comparison method, or sweeps).
+    pub fn set_method(&mut self, method: Method) {
+        self.method = method;
+    }
+
+    /// Overrides the largest step and the temperature-increment sub-stepping.
+    pub fn set_step(&mut self, max_step_s: f64, max_temperature_step_k: Option<f64>) {
+        self.max_step = max_step_s;
+        self.max_dt_k = max_temperature_step_k;
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// MOSFET channels.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Work counters so far.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Integrates from `time()` to `until` (s) with gate duty `gates[ch]` ∈ [0, 1] held over the
+    /// interval; steps land on `until` exactly. PWM below full duty is averaged or switched at
+    /// `pwm_hz` with exact edges, as the scene says.
+    ///
+    /// # Errors
+    /// Bad gates or time (checked before anything moves: the world is unchanged), non-finite
+    /// state, kinematic domain violation, or mechanics failure (the world stops mid-step and
+    /// must not be advanced further; the board turns every channel off).
+    pub fn advance(&mut self, until: f64, gates: &[f64]) -> Result<(), PhysicsError> {
+        if gates.len() != self.channels {
+            return Err(PhysicsError::GateCount { expected: self.channels, got: gates.len() });
+        }
+        if let Some((channel, &duty)) = gates.iter().enumerate().find(|(_, d)| !(d.is_finite() && (0.0..=1.0).contains(*d))) {
+            return Err(PhysicsError::GateDuty { channel, duty });
+        }
+        if !until.is_finite() || until < self.time {
+            return Err(PhysicsError::TimeReversed { now_s: self.time, until_s: until });
+        }
+        let Some(wire) = self.wire.as_ref() else {
+            self.time = until;
+            return Ok(());
+        };
+        while self.time < until {
+            let t0 = self.time;
+            let mut t1 = t0 + self.max_step;
+            if t1 >= until || until - t1 < 1e-12 * until.max(1.0) {
+                t1 = until;
+            }
+            for (i, coil) in self.coils.iter_mut().enumerate() {
+                let duty = gates[i];
+                wire.advance(coil, t0, t1, duty, self.pwm_switched, self.method, self.max_dt_k, &mut self.counters)
+                    .map_err(|e| PhysicsError::NonFinite { time_s: e.time_s, segment: i })?;
+                self.xis[i] = coil.xi;
+                if coil.temperature_c < self.ambient_c - 1e3 {
+                    return Err(PhysicsError::NonFinite { time_s: t1, segment: i });
+                }
+            }
+            if let Some(m) = self.mechanics.as_mut() {
+                let changed = self.xis.iter().zip(&self.solved_xis).any(|(a, b)| a != b);
+                if changed {
+                    self.radii_before.copy_from_slice(&m.radii);
+                    let iters = m.solve(&self.xis).map_err(|f| PhysicsError::from_mechanics(f, t1))?;
+                    self.counters.mechanics_solves += 1;
+                    self.counters.factorisations += u64::from(iters);
+                    self.solved_xis.copy_from_slice(&self.xis);
+                    if let Some(g) = self.ground.as_mut() {
+                        g.update(&m.lengths, &self.radii_before, &m.radii);
+                    }
+                }
+            }
+            self.time = t1;
+        }
+        Ok(())
+    }
+
+    /// One 10-bit ADC sample (0..=1023) of hall channel `ch` now, with the scene's seeded noise.
+    /// A channel the scene does not have reads 0.
+    pub fn hall_counts(&mut self, ch: usize) -> u16 {
+        if let Some(c) = self.constant_counts {
+            return if ch < self.adc_channels { c } else { 0 };
+        }
+        if ch >= self.adc_channels {
+            return 0;
+        }
+        match (self.hall.as_mut(), self.mechanics.as_ref()) {
+            (Some(h), Some(m)) => m.radii.get(ch).map(|&r| h.sample(r)).unwrap_or(0),
+            _ => 0,
+        }
+    }
+
+    /// Noise-free field part of the hall output of channel `ch` (V), if simulated.
+    pub fn hall_field_voltage(&self, ch: usize) -> Option<f64> {
+        let (h, m) = (self.hall.as_ref()?, self.mechanics.as_ref()?);
+        m.radii.get(ch).map(|&r| h.field_voltage(r))
+    }
+
+    /// Ground-truth snapshot.
+    pub fn truth(&self) -> Truth {
+        let n = self.channels;
+        let mut segments = Vec::with_capacity(n);
+        let mut energy = 0.0;
+        let mut mesh_max = self.ambient_c;
+        for i in 0..n {
+            let coil = self.coils.get(i);
+            let (current, power) = match (self.wire.as_ref(), coil) {
+                (Some(w), Some(c)) => w.current_and_power(c),
+                _ => (0.0, 0.0),
+            };
+            let (radius, length, tension) = match self.mechanics.as_ref() {
+                Some(m) => {
+                    let r = m.radii[i];
+                    let xi = coil.map(|c| c.xi).unwrap_or(1.0);
+                    (r, m.lengths[i], m.model.coil_tension(r, xi).0)
+                }
+                None => (0.0, 0.0, 0.0),
+            };
+            let (position, load) = match (self.ground.as_ref(), self.mechanics.as_ref()) {
+                (Some(g), _) => (g.centre_position(i), g.loads[i]),
+                (None, Some(m)) => (-(m.lengths[..i].iter().sum::<f64>() + 0.5 * m.lengths[i]), 0.0),
+                _ => (0.0, 0.0),
+            };
+            if let Some(c) = coil {
+                energy += c.energy_in_j;
+                mesh_max = mesh_max.max(c.peak_mesh_temperature_c);
+            }
+            segments.push(SegmentTruth {
+                temperature_c: coil.map(|c| c.temperature_c).unwrap_or(self.ambient_c),
+                martensite_fraction: coil.map(|c| c.xi).unwrap_or(1.0),
+                radius_m: radius,
+                length_m: length,
+                position_m: position,
+                current_a: current,
+                power_w: power,
+                energy_j: coil.map(|c| c.energy_in_j).unwrap_or(0.0),
+                coil_tension_n: tension,
+                normal_load_n: load,
+                mesh_temperature_c: coil.map(|c| c.mesh_temperature_c).unwrap_or(self.ambient_c),
+                peak_temperature_c: coil.map(|c| c.peak_temperature_c).unwrap_or(self.ambient_c),
+            });
+        }
+        Truth {
+            time_s: self.time,
+            segments,
+            body_position_m: self.ground.as_ref().map(|g| g.head_position_m).unwrap_or(0.0),
+            energy_j: energy,
+            tendon_length_m: self.mechanics.as_ref().map(|m| m.total_length()).unwrap_or(0.0),
+            tendon_tension_n: self.mechanics.as_ref().map(|m| m.tension_n).unwrap_or(0.0),
+            mesh_temperature_max_c: mesh_max,
+        }
+    }
+
+    /// Energy bookkeeping over all coils.
+    pub fn energy_balance(&self) -> EnergyBalance {
+        let mut b = EnergyBalance { input_j: 0.0, stored_j: 0.0, convected_j: 0.0, latent_j: 0.0 };
+        if let Some(w) = self.wire.as_ref() {
+            for c in &self.coils {
+                b.input_j += c.energy_in_j;
+                b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c);
+                b.convected_j += c.energy_convected_j;
+                b.latent_j += w.latent_j * (c.initial_xi - c.xi);
+            }
+        }
+        b
+    }
+
+    /// The wire model, if the thermal model is active.
+    pub fn wire(&self) -> Option<&WireModel> {
+        self.wire.as_ref()
+    }
+
+    /// Thermal/phase state of coil `i`.
+    pub fn coil(&self, i: usize) -> Option<&CoilState> {
+        self.coils.get(i)
+    }
+
+    /// The mechanics, if active.
+    pub fn mechanics(&self) -> Option<&Mechanics> {
+        self.mechanics.as_ref()
+    }
+
+    /// The ground model, if active.
+    pub fn ground(&self) -> Option<&Ground> {
+        self.ground.as_ref()
+    }
+
+    /// Rhombus-chain body profile (eqs. 3–5): `(z, r)` rings from the head backwards.
+    ///
+    /// # Errors
+    /// [`PhysicsError::Domain`] if eq. 4's argument leaves its domain.
+    pub fn body_profile(&self) -> Result<Vec<(f64, f64)>, PhysicsError> {
+        match self.mechanics.as_ref() {
+            Some(m) => m.profile().map_err(|f| PhysicsError::from_mechanics(f, self.time)),
+            None => Ok(Vec::new()),
+        }
+    }
+}

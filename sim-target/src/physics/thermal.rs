@@ -1,0 +1,573 @@
+//! Supply, Joule heating, the lumped NiTi thermal ODE and the hysteretic phase fraction.
+//!
+//! Per segment (one coil):
+//!
+//! ```text
+//! m·c·dT/dt = P − h·A·(T − T_amb) + m·L·dξ/dt,     P = duty·I²·R(ξ)
+//! ```
+//!
+//! * `I` is the regulated supply current, limited by the compliance voltage (`I ≤ V/R`).
+//! * `R(ξ) = ξ·R_M + (1 − ξ)·R_A`: `R_M = R′·length` (R′ is the room-temperature table value,
+//!   i.e. martensite), `R_A = R_M·ρ_A/ρ_M` (the scene's resistivities, either order).
+//! * Heating (ξ falling) absorbs the latent heat `m·L` per unit of ξ, cooling releases it.
+//! * One lumped temperature per wire: Biot ≈ 2e-4.
+//!
+//! The martensite fraction ξ follows a hysteron with **branch memory** ([`Branch`]): on the
+//! heating branch `ξ = ξᵣ·g_A(T)/g_A(Tᵣ)`, on the cooling branch
+//! `1 − ξ = (1 − ξᵣ)·h_M(T)/h_M(Tᵣ)`, where `(Tᵣ, ξᵣ)` is the reversal point and `g_A`, `h_M`
+//! the major-loop shapes (Liang–Rogers cosine or logistic). Scaling through the reversal point
+//! keeps ξ continuous at every reversal (minor loops included). The branch is discrete state,
+//! changed only at step boundaries with a dead band (see [`crate::numerics`]).
+//!
+//! With `algebraic` kinetics ξ is a function of T on the branch, and the latent heat acts as an
+//! extra heat capacity `−m·L·∂ξ/∂T`; with `rate` kinetics ξ is a state relaxing to the branch
+//! value with rate k (stiff).
+
+use crate::numerics::{Counters, Method, phi12, phi12_2x2};
+use crate::scene::{HysteronShape, MeshThermalSpec, PhaseKinetics, PhaseSpec, SupplySpec, WireSpec};
+
+/// Direction of the hysteresis branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Direction {
+    /// Temperature rising: martensite → austenite.
+    Heating,
+    /// Temperature falling: austenite → martensite.
+    Cooling,
+}
+
+/// Transformation temperatures and branch shape.
+#[derive(Debug, Clone, Copy)]
+pub struct Hysteron {
+    shape: HysteronShape,
+    a_s: f64,
+    a_f: f64,
+    m_s: f64,
+    m_f: f64,
+}
+
+/// Value and first two temperature derivatives.
+#[derive(Debug, Clone, Copy)]
+struct D2 {
+    v: f64,
+    d1: f64,
+    d2: f64,
+}
+
+impl Hysteron {
+    /// `g_A`: 1 below As, 0 above Af (heating major loop).
+    fn g_a(&self, t: f64) -> D2 {
+        match self.shape {
+            HysteronShape::Cosine => {
+                if t <= self.a_s {
+                    D2 { v: 1.0, d1: 0.0, d2: 0.0 }
+                } else if t >= self.a_f {
+                    D2 { v: 0.0, d1: 0.0, d2: 0.0 }
+                } else {
+                    let a = std::f64::consts::PI / (self.a_f - self.a_s);
+                    let x = a * (t - self.a_s);
+                    D2 { v: 0.5 * (1.0 + x.cos()), d1: -0.5 * a * x.sin(), d2: -0.5 * a * a * x.cos() }
+                }
+            }
+            HysteronShape::Sigmoid => {
+                let w = (self.a_f - self.a_s) / (2.0 * 99f64.ln());
+                let c = 0.5 * (self.a_s + self.a_f);
+                let g = 1.0 / (1.0 + ((t - c) / w).exp());
+                let d1 = -g * (1.0 - g) / w;
+                D2 { v: g, d1, d2: -d1 * (1.0 - 2.0 * g) / w }
+            }
+        }
+    }
+
+    /// `h_M`: 1 above Ms, 0 below Mf (cooling major loop is `1 − ξ = h_M`).
+    fn h_m(&self, t: f64) -> D2 {
+        match self.shape {
+            HysteronShape::Cosine => {
+                if t >= self.m_s {
+                    D2 { v: 1.0, d1: 0.0, d2: 0.0 }
+                } else if t <= self.m_f {
+                    D2 { v: 0.0, d1: 0.0, d2: 0.0 }
+                } else {
+                    let b = std::f64::consts::PI / (self.m_s - self.m_f);
+                    let x = b * (t - self.m_f);
+                    D2 { v: 0.5 * (1.0 - x.cos()), d1: 0.5 * b * x.sin(), d2: 0.5 * b * b * x.cos() }
+                }
+            }
+            HysteronShape::Sigmoid => {
+                let w = (self.m_s - self.m_f) / (2.0 * 99f64.ln());
+                let c = 0.5 * (self.m_s + self.m_f);
+                let h = 1.0 / (1.0 + (-(t - c) / w).exp());
+                let d1 = h * (1.0 - h) / w;
+                D2 { v: h, d1, d2: d1 * (1.0 - 2.0 * h) / w }
+            }
+        }
+    }
+}
+
+/// Branch memory of the hysteron: discrete state.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Branch {
+    /// Heating or cooling.
+    pub direction: Direction,
+    /// Temperature at the reversal (°C).
+    pub reversal_temperature_c: f64,
+    /// Martensite fraction at the reversal.
+    pub reversal_fraction: f64,
+    /// `g_A(Tᵣ)` (heating) or `h_M(Tᵣ)` (cooling).
+    norm: f64,
+    /// Most extreme temperature reached on this branch (max heating, min cooling).
+    pub extreme_c: f64,
+}
+
+const NORM_FLOOR: f64 = 1e-12;
+
+impl Branch {
+    fn new(h: &Hysteron, direction: Direction, t_r: f64, xi_r: f64) -> Branch {
+        let norm = match direction {
+            Direction::Heating => h.g_a(t_r).v,
+            Direction::Cooling => h.h_m(t_r).v,
+        };
+        Branch {
+            direction,
+            reversal_temperature_c: t_r,
+            reversal_fraction: xi_r.clamp(0.0, 1.0),
+            norm,
+            extreme_c: t_r,
+        }
+    }
+
+    /// ξ and its first two temperature derivatives on this branch (unclamped derivatives).
+    fn xi(&self, h: &Hysteron, t: f64) -> D2 {
+        let xr = self.reversal_fraction;
+        if self.norm < NORM_FLOOR {
+            return D2 { v: xr, d1: 0.0, d2: 0.0 };
+        }
+        match self.direction {
+            Direction::Heating => {
+                let g = h.g_a(t);
+                let s = xr / self.norm;
+                D2 { v: (s * g.v).clamp(0.0, 1.0), d1: s * g.d1, d2: s * g.d2 }
+            }
+            Direction::Cooling => {
+                let m = h.h_m(t);
+                let s = (1.0 - xr) / self.norm;
+                D2 { v: (1.0 - s * m.v).clamp(0.0, 1.0), d1: -s * m.d1, d2: -s * m.d2 }
+            }
+        }
+    }
+}
+
+/// Derived constants of one coil's wire and supply.
+#[derive(Debug, Clone)]
+pub struct WireModel {
+    /// m·c (J/K).
+    pub heat_capacity_j_k: f64,
+    /// m·L: latent heat of a full transformation (J).
+    pub latent_j: f64,
+    /// h·A (W/K).
+    pub conductance_w_k: f64,
+    /// Resistance in martensite (Ω).
+    pub resistance_martensite_ohm: f64,
+    /// Resistance in austenite (Ω).
+    pub resistance_austenite_ohm: f64,
+    /// Regulated current (A).
+    pub current_a: f64,
+    /// Compliance voltage (V), if limited.
+    pub compliance_v: Option<f64>,
+    /// Ambient (°C).
+    pub ambient_c: f64,
+    hysteron: Hysteron,
+    kinetics: Option<PhaseKinetics>,
+    rate_per_s: f64,
+    dead_band_k: f64,
+    mesh: Option<(f64, f64)>,
+}
+
+/// Thermal and phase state of one coil.
+#[derive(Debug, Clone)]
+pub struct CoilState {
+    /// Wire temperature (°C).
+    pub temperature_c: f64,
+    /// Martensite fraction ξ ∈ [0, 1].
+    pub xi: f64,
+    /// Branch memory.
+    pub branch: Branch,
+    /// ∫ I²R dt (J).
+    pub energy_in_j: f64,
+    /// ∫ h·A·(T − T_amb) dt (J).
+    pub energy_convected_j: f64,
+    /// Mesh contact temperature (°C), if modelled.
+    pub mesh_temperature_c: f64,
+    /// Peak wire temperature seen (°C).
+    pub peak_temperature_c: f64,
+    /// Peak mesh temperature seen (°C).
+    pub peak_mesh_temperature_c: f64,
+    /// Initial temperature (for the energy balance).
+    pub initial_temperature_c: f64,
+    /// Initial fraction (for the energy balance).
+    pub initial_xi: f64,
+    /// Effective duty of the last interval (for the current/power truth).
+    pub duty: f64,
+}
+
+/// Thermal step failure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NonFinite {
+    /// Time at which it happened (s).
+    pub time_s: f64,
+}
+
+impl WireModel {
+    /// Builds the model; `phase = None` means no transformation (constant martensite).
+    pub fn new(
+        wire: &WireSpec,
+        supply: &SupplySpec,
+        phase: Option<&PhaseSpec>,
+        mesh: Option<&MeshThermalSpec>,
+        ambient_c: f64,
+    ) -> WireModel {
+        let area = std::f64::consts::PI * wire.diameter_m * wire.diameter_m / 4.0;
+        let mass = wire.density_kg_m3 * area * wire.length_m;
+        let surface = std::f64::consts::PI * wire.diameter_m * wire.length_m;
+        let r_m = wire.resistance_per_m * wire.length_m;
+        let r_a = r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm;
+        WireModel {
+            heat_capacity_j_k: mass * wire.specific_heat_j_kgk,
+            latent_j: if phase.is_some() { mass * wire.latent_heat_j_kg } else { 0.0 },
+            conductance_w_k: wire.convection_w_m2k * surface,
+            resistance_martensite_ohm: r_m,
+            resistance_austenite_ohm: r_a,
+            current_a: supply.current_a,
+            compliance_v: supply.compliance_v,
+            ambient_c,
+            hysteron: Hysteron {
+                shape: phase.map(|p| p.shape).unwrap_or_default(),
+                a_s: wire.as_c,
+                a_f: wire.af_c,
+                m_s: wire.ms_c,
+                m_f: wire.mf_c,
+            },
+            kinetics: phase.map(|p| p.kinetics),
+            rate_per_s: phase.map(|p| p.rate_per_s).unwrap_or(0.0),
+            dead_band_k: phase.map(|p| p.dead_band_k).unwrap_or(0.0),
+            mesh: mesh.map(|m| (m.coupling_fraction, m.time_constant_s)),
+        }
+    }
+
+    /// Wire mass-specific thermal time constant m·c/(h·A) (s).
+    pub fn time_constant_s(&self) -> f64 {
+        self.heat_capacity_j_k / self.conductance_w_k
+    }
+
+    /// Resistance at martensite fraction ξ (Ω).
+    pub fn resistance(&self, xi: f64) -> f64 {
+        xi * self.resistance_martensite_ohm + (1.0 - xi) * self.resistance_austenite_ohm
+    }
+
+    /// Coil current with the gate fully on at resistance `r` (A).
+    pub fn on_current(&self, r: f64) -> f64 {
+        match self.compliance_v {
+            Some(v) => self.current_a.min(v / r),
+            None => self.current_a,
+        }
+    }
+
+    /// Power and dP/dR at duty `duty`, resistance `r`.
+    fn power(&self, duty: f64, r: f64) -> (f64, f64) {
+        let i = self.on_current(r);
+        let p = duty * i * i * r;
+        let limited = self.compliance_v.is_some_and(|v| self.current_a > v / r);
+        let dp_dr = if limited { -p / r } else { duty * i * i };
+        (p, dp_dr)
+    }
+
+    /// Initial state at temperature `t0`: fully martensitic far below, then heated to `t0`.
+    pub fn initial_state(&self, t0: f64) -> CoilState {
+        let mut branch =
+            Branch::new(&self.hysteron, Direction::Heating, t0.min(self.hysteron.a_s) - 200.0, 1.0);
+        let xi = if self.kinetics.is_some() { branch.xi(&self.hysteron, t0).v } else { 1.0 };
+        branch.extreme_c = t0;
+        CoilState {
+            temperature_c: t0,
+            xi,
+            branch,
+            energy_in_j: 0.0,
+            energy_convected_j: 0.0,
+            mesh_temperature_c: self.ambient_c + self.mesh.map(|(k, _)| k).unwrap_or(0.0) * (t0 - self.ambient_c),
+            peak_temperature_c: t0,
+            peak_mesh_temperature_c: self.ambient_c,
+            initial_temperature_c: t0,
+            initial_xi: xi,
+            duty: 0.0,
+        }
+    }
+
+    /// Power-law RHS of the algebraic model: returns (F = dT/dt, J = dF/dT, P, dP/dT).
+    fn rhs_algebraic(&self, branch: &Branch, t: f64, duty: f64, with_jacobian: bool) -> (f64, f64, f64, f64) {
+        let (xi, xi_t, xi_tt) = if self.kinetics.is_some() {
+            let x = branch.xi(&self.hysteron, t);
+            (x.v, x.d1, x.d2)
+        } else {
+            (1.0, 0.0, 0.0)
+        };
+        let r = self.resistance(xi);
+        let (p, dp_dr) = self.power(duty, r);
+        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
+        let n = p - self.conductance_w_k * (t - self.ambient_c);
+        let cap = self.heat_capacity_j_k - self.latent_j * xi_t;
+        let f = n / cap;
+        if !with_jacobian {
+            return (f, 0.0, p, 0.0);
+        }
+        let p_t = dp_dr * r_xi * xi_t;
+        let n_t = p_t - self.conductance_w_k;
+        let cap_t = -self.latent_j * xi_tt;
+        let j = (n_t * cap - n * cap_t) / (cap * cap);
+        (f, j, p, p_t)
+    }
+
+    /// RHS of the rate model: (dT/dt, dξ/dt), Jacobian, P and dP/dξ.
+    fn rhs_rate(&self, branch: &Branch, t: f64, xi: f64, duty: f64) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
+        let eq = branch.xi(&self.hysteron, t);
+        let k = self.rate_per_s;
+        let dxi = -k * (xi - eq.v);
+        let r = self.resistance(xi.clamp(0.0, 1.0));
+        let (p, dp_dr) = self.power(duty, r);
+        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
+        let p_xi = dp_dr * r_xi;
+        let c = self.heat_capacity_j_k;
+        let dt = (p - self.conductance_w_k * (t - self.ambient_c) + self.latent_j * dxi) / c;
+        let j = [
+            [(-self.conductance_w_k + self.latent_j * k * eq.d1) / c, (p_xi - self.latent_j * k) / c],
+            [k * eq.d1, -k],
+        ];
+        ([dt, dxi], j, p, p_xi)
+    }
+
+    /// Sign-based branch decision at the start of an interval or after a step: reverses the
+    /// branch at the current state when the temperature moves against it (dead band).
+    fn update_branch(&self, s: &mut CoilState, rate_sign: Option<f64>) {
+        if self.kinetics.is_none() {
+            return;
+        }
+        let t = s.temperature_c;
+        let db = self.dead_band_k;
+        let dir = s.branch.direction;
+        let reverse = match (dir, rate_sign) {
+            // At an interval start: the sign of dT/dt decides (zero keeps the branch).
+            (Direction::Heating, Some(r)) => r < 0.0 && t <= s.branch.extreme_c,
+            (Direction::Cooling, Some(r)) => r > 0.0 && t >= s.branch.extreme_c,
+            // After a step: moved beyond the dead band against the branch.
+            (Direction::Heating, None) => t < s.branch.extreme_c - db,
+            (Direction::Cooling, None) => t > s.branch.extreme_c + db,
+        };
+        if reverse {
+            let new_dir = match dir {
+                Direction::Heating => Direction::Cooling,
+                Direction::Cooling => Direction::Heating,
+            };
+            s.branch = Branch::new(&self.hysteron, new_dir, t, s.xi);
+            if self.kinetics == Some(PhaseKinetics::Algebraic) {
+                // Keep ξ exactly continuous.
+                s.xi = s.branch.xi(&self.hysteron, t).v;
+            }
+        } else {
+            match dir {
+                Direction::Heating => s.branch.extreme_c = s.branch.extreme_c.max(t),
+                Direction::Cooling => s.branch.extreme_c = s.branch.extreme_c.min(t),
+            }
+        }
+    }
+
+    /// dT/dt now (for the interval-start branch decision).
+    fn rate_now(&self, s: &CoilState, duty: f64) -> f64 {
+        match self.kinetics {
+            Some(PhaseKinetics::Rate) => self.rhs_rate(&s.branch, s.temperature_c, s.xi, duty).0[0],
+            _ => self.rhs_algebraic(&s.branch, s.temperature_c, duty, false).0,
+        }
+    }
+
+    /// Advances one coil over `[t0, t1]` with gate duty `duty`, PWM switched at `pwm_hz` if
+    /// `switched`, with at most `max_dt_k` kelvin per sub-step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn advance(
+        &self,
+        s: &mut CoilState,
+        t0: f64,
+        t1: f64,
+        duty: f64,
+        switched: Option<f64>,
+        method: Method,
+        max_dt_k: Option<f64>,
+        counters: &mut Counters,
+    ) -> Result<(), NonFinite> {
+        s.duty = duty;
+        match switched {
+            Some(pwm_hz) if duty > 0.0 && duty < 1.0 => {
+                let period = 1.0 / pwm_hz;
+                let mut a = t0;
+                while a < t1 {
+                    let k = (a / period + 1e-9).floor();
+                    let start = k * period;
+                    let off_edge = start + duty * period;
+                    let next = start + period;
+                    let (b, d) = if a < off_edge - 1e-15 { (off_edge.min(t1), 1.0) } else { (next.min(t1), 0.0) };
+                    if b <= a {
+                        break;
+                    }
+                    self.advance_piece(s, a, b, d, method, max_dt_k, counters)?;
+                    a = b;
+                }
+                s.duty = duty;
+                Ok(())
+            }
+            _ => self.advance_piece(s, t0, t1, duty, method, max_dt_k, counters),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn advance_piece(
+        &self,
+        s: &mut CoilState,
+        t0: f64,
+        t1: f64,
+        duty: f64,
+        method: Method,
+        max_dt_k: Option<f64>,
+        counters: &mut Counters,
+    ) -> Result<(), NonFinite> {
+        let span = t1 - t0;
+        if span <= 0.0 {
+            return Ok(());
+        }
+        // Event: branch decision at the switching instant.
+        let r0 = self.rate_now(s, duty);
+        counters.derivative_evaluations += 1;
+        self.update_branch(s, Some(r0));
+        let n = match max_dt_k {
+            Some(k) => ((r0.abs() * span / k).ceil() as u64).clamp(1, 1_000_000),
+            None => 1,
+        };
+        let h = span / n as f64;
+        for i in 0..n {
+            match (method, self.kinetics) {
+                (Method::Exponential, Some(PhaseKinetics::Rate)) => self.step_exp_rate(s, h, duty, counters),
+                (Method::Exponential, _) => self.step_exp_algebraic(s, h, duty, counters),
+                (Method::Rk4, Some(PhaseKinetics::Rate)) => self.step_rk4_rate(s, h, duty, counters),
+                (Method::Rk4, _) => self.step_rk4_algebraic(s, h, duty, counters),
+            }
+            counters.steps += 1;
+            if !(s.temperature_c.is_finite() && s.xi.is_finite() && s.energy_in_j.is_finite()) {
+                return Err(NonFinite { time_s: t0 + (i + 1) as f64 * h });
+            }
+            self.update_branch(s, None);
+            self.step_mesh(s, h);
+            s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
+        }
+        Ok(())
+    }
+
+    fn step_mesh(&self, s: &mut CoilState, h: f64) {
+        if let Some((k, tau)) = self.mesh {
+            let decay = (-h / tau).exp();
+            let target = self.ambient_c + k * (s.temperature_c - self.ambient_c);
+            s.mesh_temperature_c = target + (s.mesh_temperature_c - target) * decay;
+            s.peak_mesh_temperature_c = s.peak_mesh_temperature_c.max(s.mesh_temperature_c);
+        }
+    }
+
+    fn step_exp_algebraic(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
+        let t0 = s.temperature_c;
+        let (f, j, p, p_t) = self.rhs_algebraic(&s.branch, t0, duty, true);
+        c.derivative_evaluations += 1;
+        c.jacobian_evaluations += 1;
+        let (p1, p2) = phi12(h * j);
+        let dt = h * p1 * f;
+        let int_dev = h * h * p2 * f; // ∫₀ʰ (T(s) − T₀) ds
+        s.energy_in_j += h * p + p_t * int_dev;
+        s.energy_convected_j += self.conductance_w_k * (h * (t0 - self.ambient_c) + int_dev);
+        s.temperature_c = t0 + dt;
+        if self.kinetics.is_some() {
+            s.xi = s.branch.xi(&self.hysteron, s.temperature_c).v;
+        }
+    }
+
+    fn step_exp_rate(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
+        let (f, j, p, p_xi) = self.rhs_rate(&s.branch, s.temperature_c, s.xi, duty);
+        c.derivative_evaluations += 1;
+        c.jacobian_evaluations += 1;
+        let hj = [[h * j[0][0], h * j[0][1]], [h * j[1][0], h * j[1][1]]];
+        let (v1, v2) = phi12_2x2(hj, f);
+        let t0 = s.temperature_c;
+        let int_t = h * h * v2[0];
+        let int_xi = h * h * v2[1];
+        s.energy_in_j += h * p + p_xi * int_xi;
+        s.energy_convected_j += self.conductance_w_k * (h * (t0 - self.ambient_c) + int_t);
+        s.temperature_c = t0 + h * v1[0];
+        s.xi = (s.xi + h * v1[1]).clamp(0.0, 1.0);
+    }
+
+    fn step_rk4_algebraic(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
+        let g = self.conductance_w_k;
+        let ta = self.ambient_c;
+        let eval = |t: f64| {
+            let (f, _, p, _) = self.rhs_algebraic(&s.branch, t, duty, false);
+            (f, p, g * (t - ta))
+        };
+        let t0 = s.temperature_c;
+        let k1 = eval(t0);
+        let k2 = eval(t0 + 0.5 * h * k1.0);
+        let k3 = eval(t0 + 0.5 * h * k2.0);
+        let k4 = eval(t0 + h * k3.0);
+        c.derivative_evaluations += 4;
+        s.temperature_c = t0 + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+        s.energy_in_j += h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+        s.energy_convected_j += h / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
+        if self.kinetics.is_some() {
+            s.xi = s.branch.xi(&self.hysteron, s.temperature_c).v;
+        }
+    }
+
+    fn step_rk4_rate(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
+        let g = self.conductance_w_k;
+        let ta = self.ambient_c;
+        let eval = |t: f64, xi: f64| {
+            let (f, _, p, _) = self.rhs_rate(&s.branch, t, xi, duty);
+            (f[0], f[1], p, g * (t - ta))
+        };
+        let (t0, x0) = (s.temperature_c, s.xi);
+        let k1 = eval(t0, x0);
+        let k2 = eval(t0 + 0.5 * h * k1.0, x0 + 0.5 * h * k1.1);
+        let k3 = eval(t0 + 0.5 * h * k2.0, x0 + 0.5 * h * k2.1);
+        let k4 = eval(t0 + h * k3.0, x0 + h * k3.1);
+        c.derivative_evaluations += 4;
+        s.temperature_c = t0 + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+        s.xi = x0 + h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+        if s.xi.is_finite() {
+            s.xi = s.xi.clamp(0.0, 1.0);
+        }
+        s.energy_in_j += h / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
+        s.energy_convected_j += h / 6.0 * (k1.3 + 2.0 * k2.3 + 2.0 * k3.3 + k4.3);
+    }
+
+    /// Current (RMS over PWM) and power now, for the truth snapshot.
+    pub fn current_and_power(&self, s: &CoilState) -> (f64, f64) {
+        let r = self.resistance(s.xi);
+        let i = self.on_current(r);
+        (i * s.duty.sqrt(), s.duty * i * i * r)
+    }
+
+    /// Exact temperature of the thermal-only model (no transformation) after `dt` at constant
+    /// duty, from `t0` (the oracle for tests).
+    pub fn exact_thermal_only(&self, t0: f64, duty: f64, dt: f64) -> f64 {
+        let r = self.resistance_martensite_ohm;
+        let (p, _) = self.power(duty, r);
+        let t_eq = self.ambient_c + p / self.conductance_w_k;
+        let lambda = self.conductance_w_k / self.heat_capacity_j_k;
+        t_eq + (t0 - t_eq) * (-lambda * dt).exp()
+    }
+
+    /// True if the model transforms (has a phase model).
+    pub fn has_phase(&self) -> bool {
+        self.kinetics.is_some()
+    }
+}

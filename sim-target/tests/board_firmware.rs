@@ -1,0 +1,338 @@
+//! The emulated board runs the real firmware unchanged: pulse edges land on whole millisecond
+//! ticks, the coil heats in the ground truth, the UART paces bytes, resets restart the firmware
+//! while the physics keeps going, and runs are deterministic.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::time::Duration;
+
+use meshworm_protocol::{
+    ChannelSelect, Decoder, Duty, Hello, PROTOCOL_VERSION, Pulse, REQUEST_FRAME_MAX, Request,
+    ResetCause, SCHEMA_HASH, UPLINK_FRAME_MAX, Uplink, encode_frame,
+};
+use meshworm_sim::clock::NS_PER_TICK;
+use meshworm_sim::host::SimHost;
+use meshworm_sim::link::lock_sim;
+use meshworm_sim::scene::Scene;
+use meshworm_sim::{Sim, SimPort, shared};
+
+fn frame(seq: u16, request: &Request) -> Vec<u8> {
+    let mut buf = [0u8; REQUEST_FRAME_MAX];
+    let n = encode_frame(seq, request, &mut buf).unwrap();
+    buf[..n].to_vec()
+}
+
+fn hello() -> Request {
+    Request::Hello(Hello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    })
+}
+
+/// Reads from `port` until the reply to `seq` (or `limit` of virtual time) and returns it with
+/// the virtual time it was complete.
+fn reply(port: &mut SimPort, seq: u16, limit: Duration) -> Option<(Uplink, Duration)> {
+    let mut decoder = Decoder::<UPLINK_FRAME_MAX>::new();
+    let end = port.now() + limit;
+    let mut buf = [0u8; 1];
+    while port.now() < end {
+        let n = port.read(&mut buf, end - port.now()).unwrap();
+        if n == 1
+            && let Some(Ok(env)) = decoder.push::<Uplink>(buf[0])
+            && env.body.is_reply()
+            && env.seq == seq
+        {
+            return Some((env.body, port.now()));
+        }
+    }
+    None
+}
+
+#[test]
+fn pulse_edges_land_on_ticks_and_the_coil_heats() {
+    let scene = Scene::builtin("segment-bench").unwrap();
+    let sim = shared(Sim::new(&scene, 1).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    let ambient = lock_sim(&sim).truth().segments[0].temperature_c;
+    {
+        let mut s = lock_sim(&sim);
+        s.record_gate_history();
+        // move off the tick grid: the request is written 0.4 ms after a tick
+        s.advance(Duration::from_micros(400)).unwrap();
+        assert_ne!(s.now().subsec_nanos() as u64 % NS_PER_TICK, 0);
+    }
+    let written_at = lock_sim(&sim).now();
+    let pulse = Request::Pulse(Pulse {
+        channel: 0,
+        duration_ms: 200,
+        duty: Duty::FULL,
+    });
+    assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
+    let peak = {
+        let mut s = lock_sim(&sim);
+        s.advance(Duration::from_millis(150)).unwrap();
+        let during = s.truth();
+        assert_eq!(s.gate_duties()[0], 1.0);
+        s.advance(Duration::from_millis(300)).unwrap();
+        during.segments[0].temperature_c
+    };
+    let s = lock_sim(&sim);
+    let edges = s.gate_history();
+    assert_eq!(edges.len(), 2, "{edges:?}");
+    let on = edges[0];
+    let off = edges[1];
+    assert_eq!((on.channel, on.duty), (0, 1.0));
+    assert_eq!((off.channel, off.duty), (0, 0.0));
+    // on at the first whole tick after the request arrived, off exactly 200 ticks later
+    let first_tick =
+        Duration::from_nanos((written_at.as_nanos() as u64).div_ceil(NS_PER_TICK) * NS_PER_TICK);
+    assert_eq!(on.time, first_tick);
+    assert_eq!(off.time - on.time, Duration::from_millis(200));
+    assert_eq!(s.gate_stats().max_on[0], Duration::from_millis(200));
+    assert_eq!(s.gate_stats().pulses[0], 1);
+    assert_eq!(s.firmware_counters().pulses, 1);
+    // the coil heated while the gate was on and the supply drew energy
+    assert!(
+        peak > ambient + 10.0,
+        "coil at {peak} °C during the pulse, ambient {ambient} °C"
+    );
+    assert!(s.truth().energy_j > 0.0);
+    assert_eq!(s.gate_duties(), vec![0.0]);
+}
+
+#[test]
+fn unpaced_reply_comes_at_the_next_tick() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut port = SimPort::new(sim.clone());
+    lock_sim(&sim).advance(Duration::from_micros(5300)).unwrap();
+    port.write(&frame(9, &hello()));
+    let (body, at) = reply(&mut port, 9, Duration::from_millis(100)).unwrap();
+    assert!(matches!(body, Uplink::HelloReply(_)));
+    assert_eq!(at, Duration::from_millis(6));
+}
+
+#[test]
+fn paced_uart_delays_bytes_by_ten_bits_each() {
+    let mut scene = Scene::builtin("pins-only").unwrap();
+    scene.board.baud = Some(9600);
+    let byte = Duration::from_nanos(10_000_000_000u64.div_ceil(9600));
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut port = SimPort::new(sim.clone());
+    // let the Booted event drain first
+    lock_sim(&sim).advance(Duration::from_millis(100)).unwrap();
+    let mut sink = [0u8; 256];
+    lock_sim(&sim).read_uart(&mut sink);
+    let request = frame(3, &hello());
+    let t0 = port.now();
+    port.write(&request);
+    let (body, at) = reply(&mut port, 3, Duration::from_millis(500)).unwrap();
+    let Uplink::HelloReply(info) = body else {
+        panic!("{body:?}")
+    };
+    let mut reply_frame = [0u8; UPLINK_FRAME_MAX];
+    let reply_len = encode_frame(3, &Uplink::HelloReply(info), &mut reply_frame).unwrap();
+    let min = byte * u32::try_from(request.len() + reply_len).unwrap();
+    let elapsed = at - t0;
+    assert!(
+        elapsed >= min,
+        "reply after {elapsed:?}, the line needs ≥ {min:?}"
+    );
+    // at most one tick of latency plus one byte of rounding beyond the wire time
+    assert!(
+        elapsed <= min + Duration::from_millis(1) + byte,
+        "reply after {elapsed:?} > {min:?} + 1 ms"
+    );
+}
+
+#[test]
+fn read_times_out_in_virtual_time() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut port = SimPort::new(sim);
+    let mut buf = [0u8; 256];
+    assert!(port.read(&mut buf, Duration::from_millis(10)).unwrap() > 0); // Booted
+    let t0 = port.now();
+    assert_eq!(port.read(&mut buf, Duration::from_millis(750)).unwrap(), 0);
+    assert_eq!(port.now() - t0, Duration::from_millis(750));
+}
+
+#[test]
+fn link_cut_loses_bytes_until_restored() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut port = SimPort::new(sim.clone());
+    port.set_cut(true);
+    port.write(&frame(1, &hello()));
+    assert!(reply(&mut port, 1, Duration::from_millis(50)).is_none());
+    port.set_cut(false);
+    port.write(&frame(2, &hello()));
+    assert!(matches!(
+        reply(&mut port, 2, Duration::from_millis(50)),
+        Some((Uplink::HelloReply(_), _))
+    ));
+}
+
+#[test]
+fn reset_restarts_the_firmware_and_keeps_the_physics() {
+    let scene = Scene::builtin("segment-bench").unwrap();
+    let sim = shared(Sim::new(&scene, 4).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    let pulse = Request::Pulse(Pulse {
+        channel: 0,
+        duration_ms: 300,
+        duty: Duty::FULL,
+    });
+    assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
+    let before = {
+        let mut s = lock_sim(&sim);
+        s.advance(Duration::from_millis(100)).unwrap();
+        assert_eq!(s.gate_duties(), vec![1.0]);
+        let before = s.truth();
+        s.reset(ResetCause::BrownOut);
+        // gates off at the reset instant, physics untouched
+        assert_eq!(s.gate_duties(), vec![0.0]);
+        assert_eq!(
+            s.truth().segments[0].temperature_c,
+            before.segments[0].temperature_c
+        );
+        assert_eq!(s.resets(), 1);
+        before
+    };
+    host.sleep(Duration::from_millis(50)).ok(); // heartbeats get NoSession Nacks: fine
+    assert!(
+        host.events()
+            .iter()
+            .any(|e| matches!(e, Uplink::Booted(b) if b.cause == ResetCause::BrownOut)),
+        "{:?}",
+        host.events()
+    );
+    let s = lock_sim(&sim);
+    assert!(s.truth().time_s > before.time_s);
+    assert_eq!(s.gate_duties(), vec![0.0]);
+    // the restarted firmware has fresh counters and no session: the pulse is not resumed
+    assert_eq!(s.firmware_counters().pulses, 0);
+}
+
+#[test]
+fn firmware_build_follows_the_scene_channel_count() {
+    for (name, n) in [
+        ("pins-only", 8),
+        ("paper", 8),
+        ("segment-bench", 8),
+        ("worm-100", 128),
+    ] {
+        let sim = Sim::new(&Scene::builtin(name).unwrap(), 0).unwrap();
+        assert_eq!(sim.firmware_channels(), n, "{name}");
+        assert_eq!(
+            sim.gate_duties().len(),
+            Scene::builtin(name).unwrap().board.channels
+        );
+    }
+    let mut scene = Scene::builtin("pins-only").unwrap();
+    scene.board.channels = 300;
+    assert!(Sim::new(&scene, 0).is_err());
+}
+
+#[test]
+fn hello_reports_the_scene_board() {
+    let scene = Scene::builtin("worm-100").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let info = SimHost::new(sim).hello().unwrap();
+    assert_eq!(usize::from(info.channels), 128);
+    assert_eq!(info.limits.max_channels_on, 20);
+}
+
+#[test]
+fn emergency_stop_switches_everything_off_at_the_tick() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    for ch in 0..3 {
+        let pulse = Request::Pulse(Pulse {
+            channel: ch,
+            duration_ms: 300,
+            duty: Duty::FULL,
+        });
+        assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
+    }
+    assert_eq!(
+        lock_sim(&sim)
+            .gate_duties()
+            .iter()
+            .filter(|&&d| d > 0.0)
+            .count(),
+        3
+    );
+    // a fourth channel is over the supply budget: refused, nothing switched
+    let fourth = Request::Pulse(Pulse {
+        channel: 3,
+        duration_ms: 300,
+        duty: Duty::FULL,
+    });
+    assert!(matches!(host.request(&fourth).unwrap(), Uplink::Nack(_)));
+    assert_eq!(
+        host.request(&Request::ChannelOff(ChannelSelect::All))
+            .unwrap(),
+        Uplink::Ack
+    );
+    let s = lock_sim(&sim);
+    assert!(s.gate_duties().iter().all(|&d| d == 0.0));
+    assert_eq!(s.gate_stats().max_channels_on, 3);
+}
+
+#[test]
+fn same_seed_same_bits() {
+    let run = |seed: u64| {
+        let scene = Scene::builtin("segment-bench").unwrap();
+        let sim = shared(Sim::new(&scene, seed).unwrap());
+        let mut host = SimHost::new(sim.clone());
+        host.hello().unwrap();
+        let pulse = Request::Pulse(Pulse {
+            channel: 0,
+            duration_ms: 200,
+            duty: Duty::FULL,
+        });
+        host.request(&pulse).unwrap();
+        let sensors = host
+            .request(&Request::ReadSensors(meshworm_protocol::SensorWindow {
+                first: 0,
+                count: 1,
+            }))
+            .unwrap();
+        host.sleep(Duration::from_secs(2)).unwrap();
+        let t = lock_sim(&sim).truth();
+        (format!("{t:?}"), format!("{sensors:?}"))
+    };
+    assert_eq!(run(11), run(11));
+}
+
+#[test]
+fn recorder_samples_at_its_interval() {
+    let scene = Scene::builtin("segment-bench").unwrap();
+    let mut sim = Sim::new(&scene, 0).unwrap();
+    sim.start_recording(Duration::from_millis(10));
+    sim.advance(Duration::from_millis(1000)).unwrap();
+    let rec = sim.take_recording().unwrap();
+    assert_eq!(rec.samples.len(), 101);
+    for (k, sample) in rec.samples.iter().enumerate() {
+        assert!((sample.truth.time_s - k as f64 * 0.01).abs() < 1e-9);
+    }
+    assert!(rec.peak_coil_temperature_c.is_finite());
+}
+
+#[test]
+fn shared_sim_crosses_threads() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let reader = sim.clone();
+    let handle = std::thread::spawn(move || {
+        let mut host = SimHost::new(sim);
+        host.hello().unwrap();
+        host.sleep(Duration::from_secs(1)).unwrap();
+    });
+    handle.join().unwrap();
+    assert!(lock_sim(&reader).now() >= Duration::from_secs(1));
+}
