@@ -1,5 +1,5 @@
 //! The command line itself: help, bad flags, ports, info, missing ports, bad scenes.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod support;
 
@@ -128,4 +128,24 @@ fn bad_scene_value_names_the_field() {
     let stderr = fails(dir.path(), &["--sim", scene.to_str().unwrap(), "info"]);
     assert!(stderr.contains("negative.toml"), "{stderr}");
     assert!(stderr.contains("channels"), "{stderr}");
+}
+
+#[test]
+fn a_port_that_is_not_a_serial_port_is_one_clear_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let stderr = fails(dir.path(), &["--port", "/dev/null", "info"]);
+    assert!(stderr.contains("/dev/null"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}
+
+#[test]
+fn a_silent_serial_port_times_out_with_one_clear_line() {
+    // a pseudo-terminal nobody answers on: the Hello goes unanswered
+    let (_master, slave) = serialport::TTYPort::pair().unwrap();
+    let path = slave.name().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let stderr = fails(dir.path(), &["--port", &path, "info"]);
+    assert!(stderr.contains(&path), "{stderr}");
+    assert!(stderr.contains("Hello"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
 }

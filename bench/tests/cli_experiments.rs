@@ -1,5 +1,5 @@
 //! Every experiment subcommand against the emulator, with short runs.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod support;
 
@@ -215,4 +215,59 @@ fn calibrate_descends_on_f_obj() {
     assert!(num(&v, "duty") > 0.0 && num(&v, "duty") <= 1.0, "{v}");
     assert!(files_with(dir.path(), ".png").contains(&"fig19_f_obj.png".to_string()));
     assert!(files_with(dir.path(), ".csv").contains(&"fig19_calibration.csv".to_string()));
+}
+
+#[test]
+fn accuracy_reports_rows_and_writes_the_work_precision_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = json(
+        dir.path(),
+        &[
+            "accuracy",
+            "--scenes",
+            "thermal-only,paper",
+            "--methods",
+            "exponential,rk4",
+            "--steps-ms",
+            "10,3,1,0.3",
+            "--duration-s",
+            "0.3",
+            "--repeats",
+            "1",
+        ],
+    );
+    assert!(!v["cpu"].as_str().unwrap().is_empty(), "{v}");
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2 * 2 * 4, "2 scenes × 2 methods × 4 steps: {v}");
+    for r in rows {
+        for key in ["scene", "method", "step_s", "final_error", "l2_error", "linf_error", "wall_time_s", "steps", "derivative_evaluations"] {
+            assert!(r.get(key).is_some(), "row lacks {key}: {r}");
+        }
+    }
+    // the thermal-only scene is measured against its exact solution
+    let thermal: Vec<_> = rows.iter().filter(|r| r["scene"] == "thermal-only").collect();
+    assert!(thermal.iter().all(|r| r["reference"] == "exact"), "{thermal:?}");
+    assert!(files_with(dir.path(), ".png").contains(&"work_precision.png".to_string()));
+    assert!(files_with(dir.path(), ".svg").contains(&"work_precision.svg".to_string()));
+    assert!(files_with(dir.path(), ".csv").contains(&"accuracy.csv".to_string()));
+}
+
+#[test]
+fn accuracy_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = fails(dir.path(), &["accuracy", "--methods", "euler"]);
+    assert!(e.contains("euler"), "{e}");
+    let e = fails(dir.path(), &["accuracy", "--steps-ms", "1,-1"]);
+    assert!(e.contains("steps"), "{e}");
+    let e = fails(dir.path(), &["--port", "/dev/null", "accuracy"]);
+    assert!(e.contains("--port"), "{e}");
+}
+
+#[test]
+fn a_scene_file_overriding_the_paper_scene_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("warm.toml");
+    std::fs::write(&scene, "base = \"paper\"\nname = \"warm\"\n[environment]\nambient_c = 35.0\n").unwrap();
+    let v = json(dir.path(), &["--sim", scene.to_str().unwrap(), "pulse", "--ms", "200", "--record-ms", "800"]);
+    assert!(num(&v, "contraction_peak_mm") > 0.0, "{v}");
 }

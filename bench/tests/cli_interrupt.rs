@@ -1,16 +1,22 @@
 //! Ctrl-C stops the running experiment, switches every channel off and exits non-zero.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn interrupt(pid: u32) {
-    let status = Command::new("kill").args(["-INT", &pid.to_string()]).status().unwrap();
+    let status = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .unwrap();
     assert!(status.success());
 }
 
-fn wait_with_deadline(child: &mut std::process::Child, limit: Duration) -> std::process::ExitStatus {
+fn wait_with_deadline(
+    child: &mut std::process::Child,
+    limit: Duration,
+) -> std::process::ExitStatus {
     let start = Instant::now();
     loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -62,14 +68,31 @@ fn ctrl_c_over_a_serial_port_leaves_every_channel_off() {
         .spawn()
         .unwrap();
     let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let path = line.trim().strip_prefix("pty: ").expect("pty line").to_string();
+    BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let path = line
+        .trim()
+        .strip_prefix("pty: ")
+        .expect("pty line")
+        .to_string();
 
     // a gait of many cycles, interrupted while it runs
     let mut gait = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
         .arg("--out")
         .arg(dir.path())
-        .args(["--quiet", "--port", &path, "gait", "--cycles", "100", "--period-ms", "500", "--pulse-ms", "100"])
+        .args([
+            "--quiet",
+            "--port",
+            &path,
+            "gait",
+            "--cycles",
+            "100",
+            "--period-ms",
+            "500",
+            "--pulse-ms",
+            "100",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -82,13 +105,33 @@ fn ctrl_c_over_a_serial_port_leaves_every_channel_off() {
     let watch = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
         .arg("--out")
         .arg(dir.path())
-        .args(["--quiet", "--json", "--port", &path, "pulse", "--channel", "4", "--ms", "1", "--duty", "0.1", "--record-ms", "1200", "--sample-ms", "20"])
+        .args([
+            "--quiet",
+            "--json",
+            "--port",
+            &path,
+            "pulse",
+            "--channel",
+            "4",
+            "--ms",
+            "1",
+            "--duty",
+            "0.1",
+            "--record-ms",
+            "1200",
+            "--sample-ms",
+            "20",
+        ])
         .output()
         .unwrap();
     let _ = server.kill();
     let _ = server.wait();
     assert_eq!(status.code(), Some(130));
-    assert!(watch.status.success(), "{}", String::from_utf8_lossy(&watch.stderr));
+    assert!(
+        watch.status.success(),
+        "{}",
+        String::from_utf8_lossy(&watch.stderr)
+    );
     let csv = std::fs::read_to_string(dir.path().join("pulse_sensor.csv")).unwrap();
     assert!(csv.lines().count() > 10, "{csv}");
     let v: serde_json::Value = serde_json::from_slice(&watch.stdout).unwrap();

@@ -1,5 +1,5 @@
 //! `paper --json`: the keys and the ranges of issue 6's Done-when 2.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod support;
 

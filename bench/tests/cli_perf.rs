@@ -1,6 +1,6 @@
 //! `perf --json --quick`: the reduced mode runs every section and prints the headline keys.
 //! No wall-clock figure is asserted (only that the measured ones are positive numbers).
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod support;
 

@@ -1,5 +1,5 @@
 //! `serve`: the emulator on a PTY for a bounded time.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod support;
 

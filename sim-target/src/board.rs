@@ -318,6 +318,10 @@ impl Core {
         with_core!(self, fw => fw.next_deadline())
     }
 
+    fn tx_pending(&self) -> usize {
+        with_core!(self, fw => fw.tx_pending())
+    }
+
     fn counters(&self) -> Counters {
         with_core!(self, fw => fw.counters())
     }
@@ -668,27 +672,27 @@ impl Sim {
         self.read_gates(tick_ns);
     }
 
-    /// Takes what the board → host line can carry before the next tick from the firmware.
+    /// Takes what the board → host line can carry before the next tick from the firmware; if
+    /// the firmware still has bytes queued, the board comes back at the next tick for more.
     fn drain_tx(&mut self, tick_ns: u64) {
         let horizon = tick_ns.saturating_add(NS_PER_TICK);
-        loop {
+        while self.core.tx_pending() > 0 {
             let room = self
                 .board_to_host
                 .room_before(tick_ns, horizon)
                 .min(TX_CHUNK);
             if room == 0 {
-                self.tx_backlog = true;
-                return;
+                break;
             }
             let n = self.core.transmit(&mut self.tx_scratch[..room]);
+            if n == 0 {
+                break;
+            }
             if !self.link_cut {
                 self.board_to_host.write(tick_ns, &self.tx_scratch[..n]);
             }
-            if n < room {
-                self.tx_backlog = false;
-                return;
-            }
         }
+        self.tx_backlog = self.core.tx_pending() > 0;
     }
 
     /// Reads the gate duties back from the firmware's HAL objects and records edges.
@@ -740,6 +744,11 @@ impl Sim {
     /// Ground truth now: per-segment temperature, phase, radius, length, position; energy drawn.
     pub fn truth(&self) -> Truth {
         lock(&self.world).truth()
+    }
+
+    /// Electrical energy drawn from the supply since power-on (J), from the ground truth.
+    pub fn energy_j(&self) -> f64 {
+        lock(&self.world).truth().energy_j
     }
 
     /// Runs `f` on the physics world (for ground-truth queries beyond [`Sim::truth`]). Do not

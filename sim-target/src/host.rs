@@ -31,7 +31,8 @@ use crate::board::{GateStats, SimError};
 use crate::link::{SharedSim, SimPort};
 use crate::physics::Truth;
 
-/// How long [`SimHost::request`] waits (virtual time) for a reply.
+/// How long [`SimHost::request`] waits (virtual time) for a reply on an unpaced line; a paced
+/// line adds the time of a few maximum-size frames at its baud.
 pub const REPLY_TIMEOUT: Duration = Duration::from_millis(200);
 
 /// Heartbeat interval of [`SimHost::sleep`] (well inside the default 1 s watchdog).
@@ -40,15 +41,20 @@ pub const HEARTBEAT_EVERY: Duration = Duration::from_millis(250);
 /// Why a host exchange failed.
 #[derive(Debug, thiserror::Error)]
 pub enum HostError {
-    /// The board did not answer within [`REPLY_TIMEOUT`] of virtual time.
-    #[error("no reply to seq {seq} within {REPLY_TIMEOUT:?}")]
+    /// The board did not answer within the reply timeout (virtual time).
+    #[error("no reply to seq {seq} within {timeout:?}")]
     NoReply {
         /// The request's sequence number.
         seq: u16,
+        /// How long the host waited.
+        timeout: Duration,
     },
     /// The board answered Hello with something other than `HelloReply`.
     #[error("hello refused: {0:?}")]
     HelloRefused(Uplink),
+    /// The board refused a request the caller needed (e.g. `StartGait`).
+    #[error("request refused: {0:?}")]
+    Refused(Uplink),
     /// The request could not be framed.
     #[error("cannot encode request: {0:?}")]
     Encode(meshworm_protocol::EncodeError),
@@ -65,6 +71,7 @@ pub struct SimHost {
     decoder: Decoder<UPLINK_FRAME_MAX>,
     events: Vec<Uplink>,
     bad_frames: u32,
+    reply_timeout: Duration,
 }
 
 impl SimHost {
@@ -75,13 +82,25 @@ impl SimHost {
 
     /// A host on an existing port.
     pub fn on_port(port: SimPort) -> Self {
+        let baud = crate::link::lock_sim(port.sim()).scene().board.baud;
+        let line = baud.filter(|&b| b > 0).map_or(Duration::ZERO, |b| {
+            // the request, a telemetry frame already on the wire, the reply, and slack
+            let bytes = (REQUEST_FRAME_MAX + 3 * UPLINK_FRAME_MAX) as u64;
+            Duration::from_nanos(bytes * 10 * 1_000_000_000 / u64::from(b))
+        });
         Self {
             port,
             seq: 0,
             decoder: Decoder::new(),
             events: Vec::new(),
             bad_frames: 0,
+            reply_timeout: REPLY_TIMEOUT + line,
         }
+    }
+
+    /// How long [`SimHost::request`] waits for a reply (virtual time).
+    pub fn reply_timeout(&self) -> Duration {
+        self.reply_timeout
     }
 
     /// The port.
@@ -122,18 +141,19 @@ impl SimHost {
     /// Sends `request` and waits for the reply echoing its sequence number.
     ///
     /// # Errors
-    /// No reply within [`REPLY_TIMEOUT`] (virtual), or the board failed.
+    /// No reply within [`SimHost::reply_timeout`] (virtual), or the board failed.
     pub fn request(&mut self, request: &Request) -> Result<Uplink, HostError> {
         self.seq = self.seq.wrapping_add(1);
         let seq = self.seq;
         let mut frame = [0u8; REQUEST_FRAME_MAX];
         let n = encode_frame(seq, request, &mut frame).map_err(HostError::Encode)?;
         self.port.write(&frame[..n]);
-        let deadline = self.port.now().saturating_add(REPLY_TIMEOUT);
+        let timeout = self.reply_timeout;
+        let deadline = self.port.now().saturating_add(timeout);
         loop {
             let now = self.port.now();
             if now >= deadline {
-                return Err(HostError::NoReply { seq });
+                return Err(HostError::NoReply { seq, timeout });
             }
             if let Some(reply) = self.pump(deadline - now, Some(seq))? {
                 return Ok(reply);
@@ -335,7 +355,10 @@ pub fn run_gait(
     let gait = kind.map(|k| gait_for(scene, k, None));
     let start = crate::link::lock_sim(&sim).truth();
     let gait_reply = match gait {
-        Some(g) => Some(host.request(&Request::StartGait(g))?),
+        Some(g) => match host.request(&Request::StartGait(g))? {
+            Uplink::Ack => Some(Uplink::Ack),
+            other => return Err(HostError::Refused(other).into()),
+        },
         None => None,
     };
     host.sleep(duration)?;
@@ -394,7 +417,10 @@ pub fn measure_rtf(
     let mut host = SimHost::new(sim);
     host.hello()?;
     let gait = gait_for(scene, GaitKind::Short, None);
-    host.request(&Request::StartGait(gait))?;
+    match host.request(&Request::StartGait(gait))? {
+        Uplink::Ack => {}
+        other => return Err(HostError::Refused(other).into()),
+    }
     let t0 = host.port.now();
     let wall = std::time::Instant::now();
     host.sleep(duration)?;

@@ -28,7 +28,10 @@ use serde::{Deserialize, Serialize};
 /// Built-in scene files, by name.
 const BUILTIN: &[(&str, &str)] = &[
     ("paper", include_str!("../scenes/paper.toml")),
-    ("segment-bench", include_str!("../scenes/segment-bench.toml")),
+    (
+        "segment-bench",
+        include_str!("../scenes/segment-bench.toml"),
+    ),
     ("worm-100", include_str!("../scenes/worm-100.toml")),
     ("stiff", include_str!("../scenes/stiff.toml")),
     ("pins-only", include_str!("../scenes/pins-only.toml")),
@@ -38,7 +41,10 @@ const BUILTIN: &[(&str, &str)] = &[
     ("ambient-cold", include_str!("../scenes/ambient-cold.toml")),
     ("ambient-hot", include_str!("../scenes/ambient-hot.toml")),
     ("pulse-1ms", include_str!("../scenes/pulse-1ms.toml")),
-    ("max-contraction", include_str!("../scenes/max-contraction.toml")),
+    (
+        "max-contraction",
+        include_str!("../scenes/max-contraction.toml"),
+    ),
     ("pwm-switched", include_str!("../scenes/pwm-switched.toml")),
 ];
 
@@ -134,7 +140,10 @@ pub struct EnvironmentSpec {
 
 impl Default for EnvironmentSpec {
     fn default() -> Self {
-        Self { ambient_c: 25.0, initial_temperature_c: None }
+        Self {
+            ambient_c: 25.0,
+            initial_temperature_c: None,
+        }
     }
 }
 
@@ -164,7 +173,11 @@ pub struct SupplySpec {
 
 impl Default for SupplySpec {
     fn default() -> Self {
-        Self { current_a: 0.4, compliance_v: None, pwm: PwmMode::Averaged }
+        Self {
+            current_a: 0.4,
+            compliance_v: None,
+            pwm: PwmMode::Averaged,
+        }
     }
 }
 
@@ -356,7 +369,11 @@ pub struct GroundSpec {
 
 impl Default for GroundSpec {
     fn default() -> Self {
-        Self { body_weight_n: 0.05, contact_stiffness_n_m: 200.0, friction_coefficient: 0.3 }
+        Self {
+            body_weight_n: 0.05,
+            contact_stiffness_n_m: 200.0,
+            friction_coefficient: 0.3,
+        }
     }
 }
 
@@ -409,7 +426,11 @@ pub struct MeshThermalSpec {
 
 impl Default for MeshThermalSpec {
     fn default() -> Self {
-        Self { coupling_fraction: 0.5, time_constant_s: 3.0, glass_transition_c: 70.0 }
+        Self {
+            coupling_fraction: 0.5,
+            time_constant_s: 3.0,
+            glass_transition_c: 70.0,
+        }
     }
 }
 
@@ -445,7 +466,7 @@ impl Default for NumericsSpec {
         Self {
             method: MethodSpec::Exponential,
             max_step_s: 1e-3,
-            max_temperature_step_k: Some(1.0),
+            max_temperature_step_k: Some(0.5),
             newton_tolerance: 1e-13,
             newton_max_iterations: 40,
         }
@@ -464,7 +485,10 @@ pub struct CalibrationSpec {
 
 impl Default for CalibrationSpec {
     fn default() -> Self {
-        Self { duty: 0.25, t_max_s: 2.0 }
+        Self {
+            duty: 0.25,
+            t_max_s: 2.0,
+        }
     }
 }
 
@@ -542,8 +566,10 @@ impl Scene {
     /// line and field otherwise.
     pub fn from_path(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SceneError::Io { file: file.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
         Scene::from_toml(&text, &file)
     }
 
@@ -583,23 +609,30 @@ impl Scene {
                     format!("unknown built-in scene `{base_name}`"),
                 ));
             }
-            let mut merged = resolved_builtin_table(base_name, 0).map_err(|message| {
-                invalid(find_key_line(text, None, "base"), "base", message)
-            })?;
+            let mut merged = resolved_builtin_table(base_name, 0)
+                .map_err(|message| invalid(find_key_line(text, None, "base"), "base", message))?;
             merge_tables(&mut merged, table);
             table = merged;
         }
         if let Some(without) = table.remove("without") {
             let line = find_key_line(text, None, "without");
             let Some(list) = without.as_array() else {
-                return Err(invalid(line, "without", "must be an array of section names".into()));
+                return Err(invalid(
+                    line,
+                    "without",
+                    "must be an array of section names".into(),
+                ));
             };
             for item in list {
                 let Some(section) = item.as_str() else {
                     return Err(invalid(line, "without", "must contain strings".into()));
                 };
                 if table.remove(section).is_none() {
-                    return Err(invalid(line, "without", format!("no section `{section}` to remove")));
+                    return Err(invalid(
+                        line,
+                        "without",
+                        format!("no section `{section}` to remove"),
+                    ));
                 }
             }
         }
@@ -624,14 +657,14 @@ impl Scene {
                     Some(span) => locate_span(text, span.start),
                     None => (0, String::from("?")),
                 };
-                if let Some(f) = field_from_message(&message) {
-                    if !field.ends_with(&f) {
-                        let l = find_field_line(text, &f);
-                        if l != 0 {
-                            return invalid(l, &qualify(text, l, &f), message);
-                        }
-                        field = f;
+                if let Some(f) = field_from_message(&message)
+                    && !field.ends_with(&f)
+                {
+                    let l = find_field_line(text, &f);
+                    if l != 0 {
+                        return invalid(l, &qualify(text, l, &f), message);
                     }
+                    field = f;
                 }
                 invalid(line, &field, message)
             })?
@@ -711,19 +744,22 @@ impl Scene {
         if !(env.ambient_c.is_finite() && env.ambient_c > -100.0 && env.ambient_c < 200.0) {
             return err("environment.ambient_c", "must be within -100..200 °C");
         }
-        if let Some(t) = env.initial_temperature_c {
-            if !(t.is_finite() && t > -100.0 && t < 300.0) {
-                return err("environment.initial_temperature_c", "must be within -100..300 °C");
-            }
+        if let Some(t) = env.initial_temperature_c
+            && !(t.is_finite() && t > -100.0 && t < 300.0)
+        {
+            return err(
+                "environment.initial_temperature_c",
+                "must be within -100..300 °C",
+            );
         }
         if let Some(s) = &self.supply {
             if !(s.current_a.is_finite() && (0.0..=10.0).contains(&s.current_a)) {
                 return err("supply.current_a", "must be within 0..=10 A");
             }
-            if let Some(v) = s.compliance_v {
-                if !(v.is_finite() && v > 0.0) {
-                    return err("supply.compliance_v", "must be positive");
-                }
+            if let Some(v) = s.compliance_v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return err("supply.compliance_v", "must be positive");
             }
         }
         if let Some(w) = &self.wire {
@@ -732,8 +768,14 @@ impl Scene {
                 ("wire.coil_mean_diameter_m", w.coil_mean_diameter_m),
                 ("wire.length_m", w.length_m),
                 ("wire.resistance_per_m", w.resistance_per_m),
-                ("wire.resistivity_martensite_uohm_cm", w.resistivity_martensite_uohm_cm),
-                ("wire.resistivity_austenite_uohm_cm", w.resistivity_austenite_uohm_cm),
+                (
+                    "wire.resistivity_martensite_uohm_cm",
+                    w.resistivity_martensite_uohm_cm,
+                ),
+                (
+                    "wire.resistivity_austenite_uohm_cm",
+                    w.resistivity_austenite_uohm_cm,
+                ),
                 ("wire.density_kg_m3", w.density_kg_m3),
                 ("wire.specific_heat_j_kgk", w.specific_heat_j_kgk),
                 ("wire.convection_w_m2k", w.convection_w_m2k),
@@ -771,8 +813,14 @@ impl Scene {
         if let Some(c) = &self.coil {
             let positive = [
                 ("coil.wraps", c.wraps),
-                ("coil.shear_modulus_austenite_pa", c.shear_modulus_austenite_pa),
-                ("coil.shear_modulus_martensite_pa", c.shear_modulus_martensite_pa),
+                (
+                    "coil.shear_modulus_austenite_pa",
+                    c.shear_modulus_austenite_pa,
+                ),
+                (
+                    "coil.shear_modulus_martensite_pa",
+                    c.shear_modulus_martensite_pa,
+                ),
                 ("coil.austenite_free_fraction", c.austenite_free_fraction),
                 ("coil.slack_smoothing_m", c.slack_smoothing_m),
             ];
@@ -804,11 +852,12 @@ impl Scene {
                 return err("mesh.crossings", "must be ≥ 3");
             }
         }
-        if let Some(t) = &self.tendons {
-            if let Some(l) = t.total_length_m {
-                if !(l.is_finite() && l > 0.0) {
-                    return err("tendons.total_length_m", "must be positive");
-                }
+        if let Some(t) = &self.tendons
+            && let Some(l) = t.total_length_m
+            && !(l.is_finite() && l > 0.0)
+        {
+            {
+                return err("tendons.total_length_m", "must be positive");
             }
         }
         if let Some(g) = &self.ground {
@@ -824,10 +873,10 @@ impl Scene {
             }
         }
         if let Some(h) = &self.hall {
-            if let Some(c) = h.constant_counts {
-                if c > 1023 {
-                    return err("hall.constant_counts", "must be a 10-bit value (0..=1023)");
-                }
+            if let Some(c) = h.constant_counts
+                && c > 1023
+            {
+                return err("hall.constant_counts", "must be a 10-bit value (0..=1023)");
             }
             let positive = [
                 ("hall.supply_v", h.supply_v),
@@ -847,7 +896,10 @@ impl Scene {
                 return err("hall.noise_counts_rms", "must be ≥ 0");
             }
             if h.constant_counts.is_none() && !self.has_mechanics() {
-                return err("hall", "a physical hall sensor needs the mechanics (or set constant_counts)");
+                return err(
+                    "hall",
+                    "a physical hall sensor needs the mechanics (or set constant_counts)",
+                );
             }
         }
         if let Some(mt) = &self.mesh_thermal {
@@ -862,10 +914,10 @@ impl Scene {
         if !(n.max_step_s.is_finite() && n.max_step_s > 0.0 && n.max_step_s <= 1.0) {
             return err("numerics.max_step_s", "must be within (0, 1] s");
         }
-        if let Some(k) = n.max_temperature_step_k {
-            if !(k.is_finite() && k > 0.0) {
-                return err("numerics.max_temperature_step_k", "must be positive");
-            }
+        if let Some(k) = n.max_temperature_step_k
+            && !(k.is_finite() && k > 0.0)
+        {
+            return err("numerics.max_temperature_step_k", "must be positive");
         }
         if !(n.newton_tolerance.is_finite() && n.newton_tolerance > 0.0) {
             return err("numerics.newton_tolerance", "must be positive");
@@ -889,13 +941,21 @@ impl Scene {
         }
         if (self.tendons.is_some() || self.ground.is_some()) && !self.has_mechanics() {
             return err(
-                if self.tendons.is_some() { "tendons" } else { "ground" },
+                if self.tendons.is_some() {
+                    "tendons"
+                } else {
+                    "ground"
+                },
                 "needs the segment mechanics ([coil] and [mesh])",
             );
         }
         if self.supply.is_some() != self.wire.is_some() {
             return err(
-                if self.supply.is_some() { "supply" } else { "wire" },
+                if self.supply.is_some() {
+                    "supply"
+                } else {
+                    "wire"
+                },
                 "[supply] and [wire] go together (the thermal model needs both)",
             );
         }
@@ -906,7 +966,9 @@ impl Scene {
 /// The fully resolved table of a built-in scene (its own `base` and `without` applied).
 fn resolved_builtin_table(name: &str, depth: usize) -> Result<toml::Table, String> {
     if depth > 8 {
-        return Err(format!("`base` chain through `{name}` is too deep (a cycle?)"));
+        return Err(format!(
+            "`base` chain through `{name}` is too deep (a cycle?)"
+        ));
     }
     let text = builtin_text(name).ok_or_else(|| format!("unknown built-in scene `{name}`"))?;
     let mut table: toml::Table =
@@ -914,7 +976,9 @@ fn resolved_builtin_table(name: &str, depth: usize) -> Result<toml::Table, Strin
     let base = table.remove("base");
     let without = table.remove("without");
     if let Some(b) = base {
-        let b = b.as_str().ok_or_else(|| format!("`base` of `{name}` is not a string"))?;
+        let b = b
+            .as_str()
+            .ok_or_else(|| format!("`base` of `{name}` is not a string"))?;
         let mut merged = resolved_builtin_table(b, depth + 1)?;
         merge_tables(&mut merged, table);
         table = merged;
@@ -957,7 +1021,9 @@ fn locate_span(text: &str, pos: usize) -> (usize, String) {
             None => key,
         }
     } else if line.starts_with('[') {
-        line.trim_matches(|c| c == '[' || c == ']').trim().to_string()
+        line.trim_matches(|c| c == '[' || c == ']')
+            .trim()
+            .to_string()
     } else {
         String::from("?")
     };
@@ -989,10 +1055,11 @@ fn find_key_line(text: &str, section: Option<&str>, key: &str) -> usize {
             current = Some(name);
             continue;
         }
-        if let Some((k, _)) = l.split_once('=') {
-            if k.trim() == key && current.as_deref() == section {
-                return i + 1;
-            }
+        if let Some((k, _)) = l.split_once('=')
+            && k.trim() == key
+            && current.as_deref() == section
+        {
+            return i + 1;
         }
     }
     0
@@ -1022,10 +1089,10 @@ fn find_field_line(text: &str, field: &str) -> usize {
     }
     // Any occurrence of the key (e.g. unknown field whose table serde did not name).
     for (i, raw) in text.lines().enumerate() {
-        if let Some((k, _)) = raw.trim().split_once('=') {
-            if k.trim() == key {
-                return i + 1;
-            }
+        if let Some((k, _)) = raw.trim().split_once('=')
+            && k.trim() == key
+        {
+            return i + 1;
         }
     }
     0

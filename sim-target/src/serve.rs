@@ -79,6 +79,10 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadSceneError> {
 /// How long one master read waits for host bytes before the server advances the board again.
 const POLL: Duration = Duration::from_millis(1);
 
+/// Most virtual time the server advances between two looks at the PTY, so host bytes keep
+/// flowing even when the board cannot keep up with the requested speed.
+const MAX_STEP: Duration = Duration::from_millis(20);
+
 /// Options of the PTY server.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServeOptions {
@@ -137,6 +141,9 @@ pub struct ServeSummary {
     pub bytes_out: u64,
     /// Board → host bytes dropped because the PTY buffer was full (no host reading).
     pub bytes_dropped: u64,
+    /// Largest lag of virtual time behind the paced target (the board could not keep up with
+    /// `speed`: its real-time factor on this scene is lower).
+    pub max_lag: Duration,
 }
 
 /// The emulated board served on a pseudo-terminal.
@@ -235,9 +242,13 @@ impl PtyServer {
             }
             let mut sim = lock_sim(&self.sim);
             let now = sim.now();
-            if target > now {
-                sim.advance(target - now)?;
+            let lag = target.saturating_sub(now);
+            summary.max_lag = summary.max_lag.max(lag.saturating_sub(MAX_STEP));
+            if !lag.is_zero() {
+                sim.advance(lag.min(MAX_STEP))?;
             }
+            // behind the pace: look at the PTY without waiting next time
+            let behind = lag > MAX_STEP;
             // board → host
             let n = sim.read_uart(&mut buf);
             let reached_end = end.is_some_and(|e| sim.now() >= e);
@@ -251,6 +262,8 @@ impl PtyServer {
             if reached_end {
                 break;
             }
+            self.master
+                .set_timeout(if behind { Duration::ZERO } else { POLL })?;
         }
         Ok(summary)
     }

@@ -336,3 +336,160 @@ fn shared_sim_crosses_threads() {
     handle.join().unwrap();
     assert!(lock_sim(&reader).now() >= Duration::from_secs(1));
 }
+
+#[test]
+fn silent_host_trips_the_watchdog_and_gates_go_off() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    let info = host.hello().unwrap();
+    let pulse = Request::Pulse(Pulse {
+        channel: 0,
+        duration_ms: 2000,
+        duty: Duty::FULL,
+    });
+    // a 2 s pulse is over the 350 ms heat budget: refused; a 300 ms one is fine
+    assert!(matches!(host.request(&pulse).unwrap(), Uplink::Nack(_)));
+    let gait = meshworm_protocol::Gait {
+        waves: 1,
+        wave_length: 1,
+        segments: 8,
+        period_ms: 800,
+        pulse_ms: 50,
+        duty: Duty::FULL,
+        direction: meshworm_protocol::Direction::Forward,
+        cycles: None,
+    };
+    assert_eq!(
+        host.request(&Request::StartGait(gait)).unwrap(),
+        Uplink::Ack
+    );
+    let mut s = lock_sim(&sim);
+    let t0 = s.now();
+    s.record_gate_history();
+    // no heartbeats: the firmware's watchdog stops the gait after watchdog_ms
+    s.advance(Duration::from_secs(3)).unwrap();
+    let last_on = s
+        .gate_history()
+        .iter()
+        .filter(|e| e.duty > 0.0)
+        .map(|e| e.time)
+        .max()
+        .unwrap();
+    assert!(last_on - t0 < Duration::from_millis(u64::from(info.limits.watchdog_ms)));
+    assert!(s.gate_duties().iter().all(|&d| d == 0.0));
+}
+
+mod interlocks {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[derive(Debug, Clone)]
+    enum Op {
+        Pulse {
+            channel: u8,
+            duration_ms: u16,
+            permille: u16,
+        },
+        Off,
+        Wait {
+            ms: u16,
+        },
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            4 => (
+                prop_oneof![8 => Just(0u8), 1 => 1u8..10],
+                prop_oneof![6 => 1u16..400, 1 => 400u16..3000],
+                prop_oneof![4 => Just(1000u16), 1 => 0u16..1100],
+            )
+                .prop_map(|(channel, duration_ms, permille)| Op::Pulse {
+                    channel,
+                    duration_ms,
+                    permille
+                }),
+            1 => Just(Op::Off),
+            3 => (0u16..400).prop_map(|ms| Op::Wait { ms }),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+        /// Whatever the host sends, the gate history the board observes keeps the firmware's
+        /// interlocks: no pulse longer than max_on, never more than max_channels_on at once,
+        /// and the coil on the segment bench stays far from damage.
+        #[test]
+        fn any_request_sequence_keeps_the_interlocks(ops in proptest::collection::vec(op(), 1..40)) {
+            let scene = Scene::builtin("segment-bench").unwrap();
+            let sim = shared(Sim::new(&scene, 0).unwrap());
+            let mut host = SimHost::new(sim.clone());
+            let info = host.hello().unwrap();
+            lock_sim(&sim).start_recording(Duration::from_millis(5));
+            for op in ops {
+                match op {
+                    Op::Pulse { channel, duration_ms, permille } => {
+                        let duty = Duty::from_permille(permille).unwrap_or(Duty::FULL);
+                        let reply = host.request(&Request::Pulse(Pulse { channel, duration_ms, duty })).unwrap();
+                        prop_assert!(matches!(reply, Uplink::Ack | Uplink::Nack(_)));
+                    }
+                    Op::Off => {
+                        host.request(&Request::ChannelOff(ChannelSelect::All)).unwrap();
+                    }
+                    Op::Wait { ms } => host.sleep(Duration::from_millis(u64::from(ms))).unwrap(),
+                }
+            }
+            host.sleep(Duration::from_secs(3)).unwrap();
+            let mut s = lock_sim(&sim);
+            let stats = s.gate_stats();
+            let max_on = Duration::from_millis(u64::from(info.limits.max_on_ms));
+            prop_assert!(stats.max_on.iter().all(|d| *d <= max_on), "{stats:?}");
+            prop_assert!(stats.max_channels_on <= usize::from(info.limits.max_channels_on));
+            prop_assert!(s.gate_duties().iter().all(|&d| d == 0.0));
+            let rec = s.take_recording().unwrap();
+            // the heat account bounds the wire temperature for any sequence (≈ 225 °C seen at
+            // 400 mA with the default 350 ms budget: hot, but far from annealing the NiTi)
+            prop_assert!(
+                rec.peak_coil_temperature_c < 300.0,
+                "peak coil {} °C, mesh {} °C",
+                rec.peak_coil_temperature_c,
+                rec.peak_mesh_temperature_c
+            );
+        }
+    }
+}
+
+#[test]
+fn slow_line_backs_up_into_the_firmware_queue() {
+    let mut scene = Scene::builtin("pins-only").unwrap();
+    scene.board.baud = Some(2400); // 240 bytes/s
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    let subscribe = Request::Subscribe(meshworm_protocol::Subscription {
+        period_ms: 5,
+        sensors: meshworm_protocol::SensorWindow { first: 0, count: 8 },
+        channels_first: 0,
+    });
+    assert_eq!(host.request(&subscribe).unwrap(), Uplink::Ack);
+    let mut port = SimPort::new(sim.clone());
+    let t0 = port.now();
+    let mut received = 0usize;
+    let mut buf = [0u8; 256];
+    while port.now() - t0 < Duration::from_secs(2) {
+        received += port.read(&mut buf, Duration::from_millis(50)).unwrap();
+    }
+    let elapsed = (port.now() - t0).as_secs_f64();
+    // the line never carries more than its baud allows (plus one byte of rounding)
+    assert!(
+        received as f64 <= 240.0 * elapsed + 1.0,
+        "{received} bytes in {elapsed} s"
+    );
+    assert!(
+        received as f64 >= 0.8 * 240.0 * elapsed,
+        "the line stays busy: {received}"
+    );
+    // telemetry the line could not carry was dropped by the firmware, not by the board
+    assert!(lock_sim(&sim).firmware_counters().telemetry_dropped > 0);
+}

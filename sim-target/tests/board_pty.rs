@@ -3,7 +3,7 @@
 //! closing the port and opening it again).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -167,27 +167,42 @@ fn serve_stops_after_its_virtual_duration() {
 
 #[test]
 fn serve_exits_cleanly_on_sigint() {
+    stops_cleanly_on("-INT");
+}
+
+#[test]
+fn serve_exits_cleanly_on_sigterm() {
+    stops_cleanly_on("-TERM");
+}
+
+fn stops_cleanly_on(signal: &str) {
     let mut server = start_server(&["--scene", "pins-only"]);
-    let pid = server.child.id();
-    let status = Command::new("kill")
-        .args(["-INT", &pid.to_string()])
-        .status()
-        .unwrap();
+    let pid = server.child.id().to_string();
+    let status = Command::new("kill").args([signal, &pid]).status().unwrap();
     assert!(status.success());
     let t0 = Instant::now();
     loop {
         if let Some(status) = server.child.try_wait().unwrap() {
-            assert!(status.success(), "exit status after SIGINT: {status:?}");
-            let mut err = String::new();
-            if let Some(mut e) = server.child.stderr.take() {
-                let _ = e.read_to_string(&mut err);
-            }
+            assert!(status.success(), "exit status after {signal}: {status:?}");
             break;
         }
         assert!(
             t0.elapsed() < Duration::from_secs(10),
-            "server did not stop on SIGINT"
+            "server did not stop on {signal}"
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+#[test]
+fn serve_paced_at_9600_baud_still_answers_hello() {
+    let server = start_server(&["--scene", "pins-only", "--baud", "9600", "--seed", "3"]);
+    let mut port = serialport::new(&server.path, 9600)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .expect("open the PTY");
+    assert!(matches!(
+        hello_round_trip(port.as_mut(), 5),
+        Uplink::HelloReply(_)
+    ));
 }

@@ -9,7 +9,11 @@ fn residual(scene: &str, sched: GaitSchedule, seconds: f64) -> (f64, f64) {
     let mut world = World::new(&scene, 1).unwrap();
     sched.run(&mut world, seconds, 0.1, |_| {}).unwrap();
     let b = world.energy_balance();
-    println!("{}: {b:?} → residual {:.2e} of input", scene.name, b.residual_j() / b.input_j);
+    println!(
+        "{}: {b:?} → residual {:.2e} of input",
+        scene.name,
+        b.residual_j() / b.input_j
+    );
     (b.residual_j() / b.input_j, b.latent_j)
 }
 
@@ -18,7 +22,10 @@ fn energy_balance_closes_within_a_tenth_of_a_percent_on_paper() {
     // Stop mid-transformation too (after 20 cycles + 0.3 s) so the latent term is non-zero.
     let (rel, latent) = residual("paper", GaitSchedule::short_wave(5, 2.5, 0.2), 50.3);
     assert!(rel.abs() < 1e-3, "{rel}");
-    assert!(latent.abs() > 1e-3, "latent term should be active: {latent}");
+    assert!(
+        latent.abs() > 1e-3,
+        "latent term should be active: {latent}"
+    );
 }
 
 #[test]
@@ -29,7 +36,10 @@ fn energy_balance_closes_on_the_stiff_scene() {
 
 #[test]
 fn energy_balance_closes_on_switched_pwm() {
-    let sched = GaitSchedule { duty: 0.5, ..GaitSchedule::short_wave(5, 2.5, 0.4) };
+    let sched = GaitSchedule {
+        duty: 0.5,
+        ..GaitSchedule::short_wave(5, 2.5, 0.4)
+    };
     let (rel, _) = residual("pwm-switched", sched, 10.3);
     assert!(rel.abs() < 1e-3, "{rel}");
 }

@@ -13,7 +13,10 @@ fn drive_for(scene: &Scene) -> GaitSchedule {
         "drive-2a" => GaitSchedule::short_wave(n, 2.5, 0.02),
         // One segment at a time, each recovered before the next (slot 2.5 s).
         "max-contraction" => GaitSchedule::short_wave(n, 12.5, 0.2),
-        "worm-100" => GaitSchedule { waves: 20, ..GaitSchedule::short_wave(n, 2.5, 0.2) },
+        "worm-100" => GaitSchedule {
+            waves: 20,
+            ..GaitSchedule::short_wave(n, 2.5, 0.2)
+        },
         _ => GaitSchedule::short_wave(n, 2.5, 0.2),
     }
 }
@@ -26,17 +29,35 @@ fn check_scene(name: &str, steps: &[f64], duration: f64) {
         world.set_step(h, scene.numerics.max_temperature_step_k);
         let ambient = scene.environment.ambient_c;
         let l0 = world.truth().tendon_length_m;
-        let heated: Vec<bool> = (0..scene.segments()).map(|i| (0..scene.segments()).any(|k| sched.contracted(k, i))).collect();
+        let heated: Vec<bool> = (0..scene.segments())
+            .map(|i| (0..scene.segments()).any(|k| sched.contracted(k, i)))
+            .collect();
         let has_tendons = scene.tendons.is_some();
         sched
             .run(&mut world, duration, 0.05, |w| {
                 let t = w.truth();
                 for (i, s) in t.segments.iter().enumerate() {
-                    assert!(s.temperature_c.is_finite() && s.radius_m.is_finite() && s.length_m.is_finite(), "{name} h={h}: NaN");
-                    assert!((0.0..=1.0).contains(&s.martensite_fraction), "{name} h={h}: ξ = {}", s.martensite_fraction);
-                    assert!(s.temperature_c >= ambient - 1e-9, "{name} h={h} seg {i}: {} below ambient {ambient}", s.temperature_c);
+                    assert!(
+                        s.temperature_c.is_finite()
+                            && s.radius_m.is_finite()
+                            && s.length_m.is_finite(),
+                        "{name} h={h}: NaN"
+                    );
+                    assert!(
+                        (0.0..=1.0).contains(&s.martensite_fraction),
+                        "{name} h={h}: ξ = {}",
+                        s.martensite_fraction
+                    );
+                    assert!(
+                        s.temperature_c >= ambient - 1e-9,
+                        "{name} h={h} seg {i}: {} below ambient {ambient}",
+                        s.temperature_c
+                    );
                     if !heated[i] || scene.supply.as_ref().is_some_and(|s| s.current_a == 0.0) {
-                        assert!((s.temperature_c - ambient).abs() < 1e-9, "{name}: unheated wire moved");
+                        assert!(
+                            (s.temperature_c - ambient).abs() < 1e-9,
+                            "{name}: unheated wire moved"
+                        );
                     }
                 }
                 if has_tendons {
@@ -53,7 +74,9 @@ fn check_scene(name: &str, steps: &[f64], duration: f64) {
             let tol = if h <= 1e-3 { 5e-3 } else { 0.2 };
             assert!(rel < tol, "{name} h={h}: energy residual {rel:e}");
         }
-        let profile = world.body_profile().unwrap_or_else(|e| panic!("{name}: {e}"));
+        let profile = world
+            .body_profile()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(profile.iter().all(|(z, r)| z.is_finite() && r.is_finite()));
     }
 }
@@ -126,7 +149,10 @@ fn max_contraction_approaches_the_fibre_length() {
             }
         })
         .unwrap();
-    println!("max-contraction: closest approach of l to b: {:.2} %", closest * 100.0);
+    println!(
+        "max-contraction: closest approach of l to b: {:.2} %",
+        closest * 100.0
+    );
     assert!(closest > 0.0 && closest < 0.05, "{closest}");
 }
 
@@ -145,10 +171,25 @@ fn bad_inputs_are_typed_errors() {
     use meshworm_sim::physics::PhysicsError;
     let scene = Scene::builtin("paper").unwrap();
     let mut world = World::new(&scene, 1).unwrap();
-    assert!(matches!(world.advance(0.1, &[0.0; 4]), Err(PhysicsError::GateCount { expected: 5, got: 4 })));
-    assert!(matches!(world.advance(0.1, &[0.0, 0.0, f64::NAN, 0.0, 0.0]), Err(PhysicsError::GateDuty { channel: 2, .. })));
-    assert!(matches!(world.advance(0.1, &[0.0, 0.0, 1.5, 0.0, 0.0]), Err(PhysicsError::GateDuty { .. })));
+    assert!(matches!(
+        world.advance(0.1, &[0.0; 4]),
+        Err(PhysicsError::GateCount {
+            expected: 5,
+            got: 4
+        })
+    ));
+    assert!(matches!(
+        world.advance(0.1, &[0.0, 0.0, f64::NAN, 0.0, 0.0]),
+        Err(PhysicsError::GateDuty { channel: 2, .. })
+    ));
+    assert!(matches!(
+        world.advance(0.1, &[0.0, 0.0, 1.5, 0.0, 0.0]),
+        Err(PhysicsError::GateDuty { .. })
+    ));
     world.advance(0.2, &[0.0; 5]).unwrap();
-    assert!(matches!(world.advance(0.1, &[0.0; 5]), Err(PhysicsError::TimeReversed { .. })));
+    assert!(matches!(
+        world.advance(0.1, &[0.0; 5]),
+        Err(PhysicsError::TimeReversed { .. })
+    ));
     assert_eq!(world.time(), 0.2);
 }

@@ -9,8 +9,15 @@ use meshworm_sim::scene::Scene;
 fn schur_newton_step_matches_dense_lu() {
     let scene = Scene::builtin("paper").unwrap();
     let mut world = World::new(&scene, 1).unwrap();
-    GaitSchedule::short_wave(5, 2.5, 0.2).run(&mut world, 3.1, 0.1, |_| {}).unwrap();
-    let xis: Vec<f64> = world.truth().segments.iter().map(|s| s.martensite_fraction).collect();
+    GaitSchedule::short_wave(5, 2.5, 0.2)
+        .run(&mut world, 3.1, 0.1, |_| {})
+        .unwrap();
+    let xis: Vec<f64> = world
+        .truth()
+        .segments
+        .iter()
+        .map(|s| s.martensite_fraction)
+        .collect();
     let mut mech = world.mechanics().unwrap().clone();
     // Perturb away from equilibrium so the step is non-trivial.
     for (i, r) in mech.radii.iter_mut().enumerate() {
@@ -70,7 +77,16 @@ fn hysteresis_is_continuous_through_minor_loops() {
     let mut last = 1.0;
     let mut max_jump = 0.0_f64;
     let mut t = 0.0;
-    let plan: &[(f64, f64)] = &[(0.16, 1.0), (0.3, 0.0), (0.34, 1.0), (1.2, 0.0), (1.25, 1.0), (4.0, 0.0), (4.2, 1.0), (6.0, 0.0)];
+    let plan: &[(f64, f64)] = &[
+        (0.16, 1.0),
+        (0.3, 0.0),
+        (0.34, 1.0),
+        (1.2, 0.0),
+        (1.25, 1.0),
+        (4.0, 0.0),
+        (4.2, 1.0),
+        (6.0, 0.0),
+    ];
     for &(until, duty) in plan {
         while t < until - 1e-12 {
             t = (t + 1e-3).min(until);

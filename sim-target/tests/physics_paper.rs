@@ -10,7 +10,11 @@ use meshworm_sim::scene::Scene;
 fn short_wave_length_change_speed_and_energy() {
     let scene = Scene::builtin("paper").unwrap();
     let f = physics_support::gait_figures(&scene, &GaitSchedule::short_wave(5, 2.5, 0.2), 20, 10);
-    let wire = meshworm_sim::physics::World::new(&scene, 1).unwrap().wire().unwrap().clone();
+    let wire = meshworm_sim::physics::World::new(&scene, 1)
+        .unwrap()
+        .wire()
+        .unwrap()
+        .clone();
     println!(
         "short wave: δ = {:.2} mm, speed = {:.2} mm/s, eq. 6 for that δ = {:.2} mm/s ({:.0} % below), \
          energy/pulse = {:.2} J (R_M {:.1} Ω, R_A {:.1} Ω; I²·R·t at 100 Ω = {:.2} J, at 82 Ω = {:.2} J), \
@@ -29,17 +33,35 @@ fn short_wave_length_change_speed_and_energy() {
     );
     let paper_delta = 9.98e-3;
     let paper_speed = 3.47e-3;
-    assert!((f.delta_m / paper_delta - 1.0).abs() <= 0.15, "δ = {}", f.delta_m);
-    assert!(f.speed_m_s < f.eq6_m_s, "speed {} not below eq. 6 {}", f.speed_m_s, f.eq6_m_s);
-    assert!((f.speed_m_s / paper_speed - 1.0).abs() <= 0.15, "speed = {}", f.speed_m_s);
-    assert!((f.energy_per_pulse_j / 3.2 - 1.0).abs() <= 0.25, "E = {}", f.energy_per_pulse_j);
+    assert!(
+        (f.delta_m / paper_delta - 1.0).abs() <= 0.15,
+        "δ = {}",
+        f.delta_m
+    );
+    assert!(
+        f.speed_m_s < f.eq6_m_s,
+        "speed {} not below eq. 6 {}",
+        f.speed_m_s,
+        f.eq6_m_s
+    );
+    assert!(
+        (f.speed_m_s / paper_speed - 1.0).abs() <= 0.15,
+        "speed = {}",
+        f.speed_m_s
+    );
+    assert!(
+        (f.energy_per_pulse_j / 3.2 - 1.0).abs() <= 0.25,
+        "E = {}",
+        f.energy_per_pulse_j
+    );
     assert!(f.tendon_dev < 1e-9);
 }
 
 #[test]
 fn long_wave_is_slower_than_short_wave() {
     let scene = Scene::builtin("paper").unwrap();
-    let short = physics_support::gait_figures(&scene, &GaitSchedule::short_wave(5, 2.5, 0.2), 20, 10);
+    let short =
+        physics_support::gait_figures(&scene, &GaitSchedule::short_wave(5, 2.5, 0.2), 20, 10);
     let long = physics_support::gait_figures(&scene, &GaitSchedule::long_wave(5, 2.5, 0.2), 20, 10);
     println!(
         "long wave: δ = {:.2} mm, speed = {:.2} mm/s (short {:.2}), peak wire {:.0} °C, peak mesh {:.0} °C",

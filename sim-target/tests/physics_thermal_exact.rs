@@ -6,7 +6,14 @@ use meshworm_sim::physics::World;
 use meshworm_sim::scene::Scene;
 
 /// Irregular on/off schedule (switch instants not on the step grid).
-const SWITCHES: &[(f64, f64)] = &[(0.0, 1.0), (0.2373, 0.0), (0.9, 0.35), (1.4141, 1.0), (1.6, 0.0), (3.0, 0.0)];
+const SWITCHES: &[(f64, f64)] = &[
+    (0.0, 1.0),
+    (0.2373, 0.0),
+    (0.9, 0.35),
+    (1.4141, 1.0),
+    (1.6, 0.0),
+    (3.0, 0.0),
+];
 
 #[test]
 fn thermal_only_matches_the_exact_solution_at_the_default_step() {

@@ -22,7 +22,16 @@ fn active_models_follow_the_sections() {
     let paper = Scene::builtin("paper").unwrap();
     assert_eq!(
         paper.active_models(),
-        vec!["supply", "thermal", "phase", "mesh-thermal", "mechanics", "tendons", "ground", "hall"]
+        vec![
+            "supply",
+            "thermal",
+            "phase",
+            "mesh-thermal",
+            "mechanics",
+            "tendons",
+            "ground",
+            "hall"
+        ]
     );
     let bench = Scene::builtin("segment-bench").unwrap();
     assert_eq!(bench.segments(), 1);
@@ -63,12 +72,18 @@ fn unknown_builtin_is_an_error() {
 
 fn invalid(text: &str) -> (String, usize, String, String) {
     match Scene::from_toml(text, "bad.toml") {
-        Err(SceneError::Invalid { file, line, field, message }) => (file, line, field, message),
+        Err(SceneError::Invalid {
+            file,
+            line,
+            field,
+            message,
+        }) => (file, line, field, message),
         other => panic!("expected Invalid, got {other:?}"),
     }
 }
 
-const GOOD_HEAD: &str = "name = \"t\"\ndescription = \"d\"\n[board]\nchannels = 1\nadc_channels = 1\n";
+const GOOD_HEAD: &str =
+    "name = \"t\"\ndescription = \"d\"\n[board]\nchannels = 1\nadc_channels = 1\n";
 
 #[test]
 fn unknown_field_names_file_line_and_field() {
@@ -133,5 +148,8 @@ fn scene_files_on_disk_parse_like_the_builtins() {
         let from_disk = Scene::from_path(&dir.join(format!("{name}.toml"))).unwrap();
         assert_eq!(from_disk, Scene::builtin(name).unwrap());
     }
-    assert!(matches!(Scene::from_path(&dir.join("missing.toml")), Err(SceneError::Io { .. })));
+    assert!(matches!(
+        Scene::from_path(&dir.join("missing.toml")),
+        Err(SceneError::Io { .. })
+    ));
 }

@@ -58,7 +58,12 @@ pub fn spans(edges: &[GateEdge]) -> Vec<Span> {
         match (*slot, edge.duty > 0.0) {
             (None, true) => {
                 *slot = Some(out.len());
-                out.push(Span { channel: edge.channel, on: edge.time, off: None, duty: edge.duty });
+                out.push(Span {
+                    channel: edge.channel,
+                    on: edge.time,
+                    off: None,
+                    duty: edge.duty,
+                });
             }
             (Some(index), true) => {
                 if let Some(span) = out.get_mut(index) {
@@ -131,7 +136,10 @@ pub struct Report {
 /// are allowed one firmware tick of slack, the heat account [`HEAT_ACCOUNT_TOLERANCE`].
 pub fn check(edges: &[GateEdge], end: Duration, bounds: &Bounds) -> Report {
     let spans = spans(edges);
-    let mut report = Report { pulses: spans.len(), ..Report::default() };
+    let mut report = Report {
+        pulses: spans.len(),
+        ..Report::default()
+    };
     let mut last_off: Vec<Option<Duration>> = Vec::new();
     for span in &spans {
         let length = span.length(end);
@@ -234,7 +242,11 @@ mod tests {
     }
 
     fn edge(t: u64, channel: usize, duty: f64) -> GateEdge {
-        GateEdge { time: ms(t), channel, duty }
+        GateEdge {
+            time: ms(t),
+            channel,
+            duty,
+        }
     }
 
     fn bounds() -> Bounds {
@@ -250,7 +262,12 @@ mod tests {
 
     #[test]
     fn a_clean_history_passes() {
-        let edges = [edge(0, 0, 1.0), edge(200, 0, 0.0), edge(300, 0, 1.0), edge(400, 0, 0.0)];
+        let edges = [
+            edge(0, 0, 1.0),
+            edge(200, 0, 0.0),
+            edge(300, 0, 1.0),
+            edge(400, 0, 0.0),
+        ];
         let report = check(&edges, ms(1000), &bounds());
         assert!(report.violations.is_empty(), "{:?}", report.violations);
         assert_eq!(report.pulses, 2);

@@ -56,10 +56,18 @@ pub fn announce(line: &str) {
 /// # Panics
 /// When the target cannot be opened or the case fails (that is how a test fails).
 #[allow(clippy::panic)]
-pub fn run_case(kind: TargetKind, case: &str, options: &TargetOptions, body: impl FnOnce(&mut Target) -> CaseResult) {
+pub fn run_case(
+    kind: TargetKind,
+    case: &str,
+    options: &TargetOptions,
+    body: impl FnOnce(&mut Target) -> CaseResult,
+) {
     // One board, one case at a time, even under a parallel `cargo test`.
-    let _board = (kind == TargetKind::Board && board_port().is_some())
-        .then(|| BOARD.lock().unwrap_or_else(std::sync::PoisonError::into_inner));
+    let _board = (kind == TargetKind::Board && board_port().is_some()).then(|| {
+        BOARD
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    });
     match Target::open(kind, options) {
         Ok(Some(mut target)) => {
             if kind == TargetKind::Board {
@@ -91,14 +99,21 @@ pub fn summarise_board_cases(cases: &[(&str, &str)]) {
 
 /// Generates one `#[test]` per target per case, plus a `board_targets_skipped` summary.
 ///
-/// ```ignore
-/// meshworm_tests::suite! {
-///     /// The handshake reports the board's channels.
+/// Each case is `case <name>(<target binding>) [<targets>] with <TargetOptions> => { body }`;
+/// targets are any of `sim`, `pty`, `board`; the body returns a [`CaseResult`]. The tests are
+/// named `<name>::sim`, `<name>::pty`, `<name>::board`.
+///
+/// ```no_run
+/// use meshworm_tests::{suite, TargetOptions};
+///
+/// suite! {
+///     /// The handshake reports at least one channel.
 ///     case handshake(t) [sim, pty, board] with TargetOptions::default() => {
 ///         assert!(t.board().info().channels >= 1);
 ///         Ok(())
 ///     }
 /// }
+/// # fn main() {}
 /// ```
 #[macro_export]
 macro_rules! suite {

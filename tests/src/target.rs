@@ -107,7 +107,10 @@ pub struct TargetOptions {
 impl Default for TargetOptions {
     fn default() -> Self {
         TargetOptions {
-            scene: std::env::var(SCENE_ENV).ok().filter(|s| !s.trim().is_empty()).unwrap_or_else(|| "paper".into()),
+            scene: std::env::var(SCENE_ENV)
+                .ok()
+                .filter(|s| !s.trim().is_empty())
+                .unwrap_or_else(|| "paper".into()),
             seed: 1,
             baud: Some(DEFAULT_BAUD),
             faults: FaultConfig::default(),
@@ -122,7 +125,10 @@ impl Default for TargetOptions {
 impl TargetOptions {
     /// Default options on another scene.
     pub fn scene(name: &str) -> TargetOptions {
-        TargetOptions { scene: name.into(), ..TargetOptions::default() }
+        TargetOptions {
+            scene: name.into(),
+            ..TargetOptions::default()
+        }
     }
 }
 
@@ -179,7 +185,10 @@ pub struct Target {
 
 impl std::fmt::Debug for Target {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Target").field("kind", &self.kind).field("seed", &self.seed).finish_non_exhaustive()
+        f.debug_struct("Target")
+            .field("kind", &self.kind)
+            .field("seed", &self.seed)
+            .finish_non_exhaustive()
     }
 }
 
@@ -190,12 +199,36 @@ pub fn board_skip_line(case: &str) -> String {
 
 /// The port of the attached board, if `MESHWORM_PORT` is set (and not empty).
 pub fn board_port() -> Option<String> {
-    std::env::var(PORT_ENV).ok().filter(|p| !p.trim().is_empty())
+    std::env::var(PORT_ENV)
+        .ok()
+        .filter(|p| !p.trim().is_empty())
 }
 
 /// The seed of a seeded test: `MESHWORM_SEED` if set, else `default`.
 pub fn seed_or(default: u64) -> u64 {
-    std::env::var(SEED_ENV).ok().and_then(|s| s.trim().parse().ok()).unwrap_or(default)
+    std::env::var(SEED_ENV)
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(default)
+}
+
+/// How long [`open_serial`] keeps trying while the port is still held.
+const OPEN_RETRY_FOR: Duration = Duration::from_secs(3);
+
+/// Opens a serial port, retrying for a while if it is still locked: a dropped session may hold
+/// the port a little longer (its heartbeat thread can hold the last reference for a moment).
+fn open_serial(path: &str, baud: u32) -> Result<SerialTransport, TransportError> {
+    let start = std::time::Instant::now();
+    loop {
+        match SerialTransport::open(path, baud) {
+            Err(TransportError::Open { reason, .. })
+                if reason.contains("lock") && start.elapsed() < OPEN_RETRY_FOR =>
+            {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            other => return other,
+        }
+    }
 }
 
 impl Target {
@@ -211,12 +244,20 @@ impl Target {
                 let mut scene = Scene::builtin(&options.scene)?;
                 scene.board.baud = options.baud;
                 let sim = meshworm_sim::shared(Sim::new(&scene, options.seed)?);
-                (Box::new(SimTransport::from_sim(sim.clone())), Some(sim), Some(scene), None)
+                (
+                    Box::new(SimTransport::from_sim(sim.clone())),
+                    Some(sim),
+                    Some(scene),
+                    None,
+                )
             }
             TargetKind::Pty => {
                 let mut scene = Scene::builtin(&options.scene)?;
                 scene.board.baud = options.baud;
-                let serve = ServeOptions { seed: options.seed, ..ServeOptions::default() };
+                let serve = ServeOptions {
+                    seed: options.seed,
+                    ..ServeOptions::default()
+                };
                 let mut server = PtyServer::open(&scene, &serve)?;
                 let path = server.path().to_owned();
                 let sim = server.sim().clone();
@@ -226,22 +267,31 @@ impl Target {
                     .name("meshworm-pty-server".into())
                     .spawn(move || server.run(&flag))
                     .map_err(|e| TargetError::Transport(TransportError::Io(e)))?;
-                let thread = PtyThread { stop, join: Some(join) };
-                let serial = SerialTransport::open(&path, options.baud.unwrap_or(DEFAULT_BAUD))?;
+                let thread = PtyThread {
+                    stop,
+                    join: Some(join),
+                };
+                let serial = open_serial(&path, options.baud.unwrap_or(DEFAULT_BAUD))?;
                 (Box::new(serial), Some(sim), Some(scene), Some(thread))
             }
             TargetKind::Board => {
-                let Some(port) = board_port() else { return Ok(None) };
+                let Some(port) = board_port() else {
+                    return Ok(None);
+                };
                 let baud = match std::env::var(BAUD_ENV) {
                     Ok(text) => text.trim().parse().map_err(|_| TargetError::Baud(text))?,
                     Err(_) => DEFAULT_BAUD,
                 };
-                (Box::new(SerialTransport::open(&port, baud)?), None, None, None)
+                (Box::new(open_serial(&port, baud)?), None, None, None)
             }
         };
         let link = FaultyLink::new(transport, options.faults, fault_seed);
         let faults = link.handle();
-        let timeout = options.timeout.unwrap_or(if kind.wall_clock() { WALL_REPLY_TIMEOUT } else { SIM_REPLY_TIMEOUT });
+        let timeout = options.timeout.unwrap_or(if kind.wall_clock() {
+            WALL_REPLY_TIMEOUT
+        } else {
+            SIM_REPLY_TIMEOUT
+        });
         let board = Meshworm::builder()
             .transport(link)
             .timeout(timeout)
@@ -251,7 +301,15 @@ impl Target {
         if let Some(sim) = &emulator {
             meshworm_sim::link::lock_sim(sim).record_gate_history();
         }
-        Ok(Some(Target { board, kind, faults, emulator, scene, seed: options.seed, _server: server }))
+        Ok(Some(Target {
+            board,
+            kind,
+            faults,
+            emulator,
+            scene,
+            seed: options.seed,
+            _server: server,
+        }))
     }
 
     /// What this target is.
@@ -272,7 +330,11 @@ impl Target {
     /// The emulated board in-process, whose clock *is* the session's clock: exact ground truth
     /// in device time. `None` on the PTY and on a board.
     pub fn sim(&self) -> Option<&SharedSim> {
-        if self.kind == TargetKind::Sim { self.emulator.as_ref() } else { None }
+        if self.kind == TargetKind::Sim {
+            self.emulator.as_ref()
+        } else {
+            None
+        }
     }
 
     /// The emulated board behind the link (in-process or the PTY server's), for ground truth
@@ -294,7 +356,11 @@ impl Target {
     /// How far a host-observed instant may be from the device's: one tick in virtual time,
     /// [`WALL_SLACK`] on wall-clock targets.
     pub fn slack(&self) -> Duration {
-        if self.kind.wall_clock() { WALL_SLACK } else { TICK }
+        if self.kind.wall_clock() {
+            WALL_SLACK
+        } else {
+            TICK
+        }
     }
 
     /// Lets `duration` pass with no host traffic at all (no heartbeats): the emulator
@@ -314,7 +380,9 @@ impl Target {
 
     /// The emulator's virtual time now (in-process or PTY), `None` on a board.
     pub fn device_now(&self) -> Option<Duration> {
-        self.emulator.as_ref().map(|sim| meshworm_sim::link::lock_sim(sim).now())
+        self.emulator
+            .as_ref()
+            .map(|sim| meshworm_sim::link::lock_sim(sim).now())
     }
 
     /// The heat account's leak time constant of this target's firmware (ms).
@@ -331,7 +399,12 @@ impl Target {
     ///
     /// # Errors
     /// The link failed.
-    pub fn raw_exchange(&self, bytes: &[u8], seq: Seq, timeout: Duration) -> Result<RawExchange, TransportError> {
+    pub fn raw_exchange(
+        &self,
+        bytes: &[u8],
+        seq: Seq,
+        timeout: Duration,
+    ) -> Result<RawExchange, TransportError> {
         self.board.with_transport(|link| {
             link.send(bytes)?;
             let deadline = link.now() + timeout;
@@ -343,14 +416,22 @@ impl Target {
             loop {
                 let now = link.now();
                 if now >= deadline {
-                    return Ok(RawExchange { reply: None, frames, bytes: received });
+                    return Ok(RawExchange {
+                        reply: None,
+                        frames,
+                        bytes: received,
+                    });
                 }
                 let n = link.recv(&mut buf, deadline - now)?;
                 for &byte in buf.iter().take(n) {
                     received.push(byte);
                     if let Some(Ok(envelope)) = decoder.push::<Uplink>(byte) {
                         if envelope.body.is_reply() && envelope.seq == seq {
-                            return Ok(RawExchange { reply: Some(envelope.body), frames, bytes: received });
+                            return Ok(RawExchange {
+                                reply: Some(envelope.body),
+                                frames,
+                                bytes: received,
+                            });
                         }
                         frames.push(envelope);
                     }

@@ -62,7 +62,10 @@ pub fn request_frame(seq: Seq, request: &Request) -> Vec<u8> {
 /// Decodes every uplink frame in `bytes` (a fresh decoder).
 pub fn decode_uplinks(bytes: &[u8]) -> Vec<Result<Envelope<Uplink>, FrameError>> {
     let mut decoder: Decoder<UPLINK_FRAME_MAX> = Decoder::new();
-    bytes.iter().filter_map(|&b| decoder.push::<Uplink>(b)).collect()
+    bytes
+        .iter()
+        .filter_map(|&b| decoder.push::<Uplink>(b))
+        .collect()
 }
 
 /// The postcard varint of a sequence number.
@@ -106,8 +109,15 @@ mod tests {
     fn undecodable_body_is_a_message_error() {
         let frame = frame_with_body(0x7001, UNDECODABLE_BODY);
         let mut decoder: Decoder<REQUEST_FRAME_MAX> = Decoder::new();
-        let got: Vec<_> = frame.iter().filter_map(|&b| decoder.push::<Request>(b)).collect();
+        let got: Vec<_> = frame
+            .iter()
+            .filter_map(|&b| decoder.push::<Request>(b))
+            .collect();
         assert_eq!(got.len(), 1);
-        assert!(matches!(got[0], Err(FrameError::Message { seq: 0x7001 })), "{:?}", got[0]);
+        assert!(
+            matches!(got[0], Err(FrameError::Message { seq: 0x7001 })),
+            "{:?}",
+            got[0]
+        );
     }
 }

@@ -50,18 +50,40 @@ fn limits_with(t: &Target, change: impl FnOnce(&mut Limits)) -> Limits {
 fn assert_interlocks_held(t: &Target, limits: &Limits) {
     if let Some(sim) = t.sim() {
         let sim = lock_sim(sim);
-        let report = gates::check(sim.gate_history(), sim.now(), &Bounds::from_limits(limits, t.heat_tau_ms()));
-        assert!(report.violations.is_empty(), "interlock violations: {:#?}", report.violations);
+        let report = gates::check(
+            sim.gate_history(),
+            sim.now(),
+            &Bounds::from_limits(limits, t.heat_tau_ms()),
+        );
+        assert!(
+            report.violations.is_empty(),
+            "interlock violations: {:#?}",
+            report.violations
+        );
     }
 }
 
 /// On-spans of one channel from the gate history (emulator in-process only).
 fn spans_of(t: &Target, channel: usize) -> Option<Vec<gates::Span>> {
-    t.sim().map(|sim| gates::spans(lock_sim(sim).gate_history()).into_iter().filter(|s| s.channel == channel).collect())
+    t.sim().map(|sim| {
+        gates::spans(lock_sim(sim).gate_history())
+            .into_iter()
+            .filter(|s| s.channel == channel)
+            .collect()
+    })
 }
 
 fn short_wave(segments: u8, period_ms: u16, pulse_ms: u16, cycles: Option<u16>) -> Gait {
-    Gait { waves: 1, wave_length: 1, segments, period_ms, pulse_ms, duty: Duty::FULL, direction: Direction::Forward, cycles }
+    Gait {
+        waves: 1,
+        wave_length: 1,
+        segments,
+        period_ms,
+        pulse_ms,
+        duty: Duty::FULL,
+        direction: Direction::Forward,
+        cycles,
+    }
 }
 
 /// Segments a gait can run over on this target (the paper's worm has 5).
@@ -71,7 +93,12 @@ fn gait_segments(t: &Target) -> u8 {
 }
 
 /// Waits for a safety trip of `reason` (on `channel`, if given).
-fn wait_trip(t: &Target, reason: TripReason, channel: Option<u8>, timeout: Duration) -> Option<Event> {
+fn wait_trip(
+    t: &Target,
+    reason: TripReason,
+    channel: Option<u8>,
+    timeout: Duration,
+) -> Option<Event> {
     t.board()
         .wait_event(timeout, |e| {
             matches!(e, Event::SafetyTrip(trip) if trip.reason == reason && channel.is_none_or(|c| trip.channel == c))
@@ -83,11 +110,20 @@ fn wait_trip(t: &Target, reason: TripReason, channel: Option<u8>, timeout: Durat
 fn channels_on_now(t: &Target) -> u32 {
     let board = t.board();
     board.take_telemetry();
-    board.subscribe(&Subscription { period_ms: 10, sensors: SensorWindow { first: 0, count: 0 }, channels_first: 0 }).unwrap();
+    board
+        .subscribe(&Subscription {
+            period_ms: 10,
+            sensors: SensorWindow { first: 0, count: 0 },
+            channels_first: 0,
+        })
+        .unwrap();
     board.sleep(ms(60) + t.slack()).unwrap();
     board.unsubscribe().unwrap();
     let frames = board.take_telemetry();
-    frames.last().expect("telemetry frames while subscribed").channels_on
+    frames
+        .last()
+        .expect("telemetry frames while subscribed")
+        .channels_on
 }
 
 suite! {

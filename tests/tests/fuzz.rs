@@ -26,8 +26,15 @@ use proptest::prelude::*;
 const CASES: u32 = 2000;
 
 fn config() -> ProptestConfig {
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(CASES);
-    ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() }
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(CASES);
+    ProptestConfig {
+        cases,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
 }
 
 fn reencodes<T, const CAP: usize>(envelope: &Envelope<T>) -> Result<(), TestCaseError>
@@ -35,15 +42,22 @@ where
     T: serde::Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
 {
     let mut buf = [0u8; CAP];
-    let n = encode_frame(envelope.seq, &envelope.body, &mut buf).map_err(|e| TestCaseError::fail(format!("{e}")))?;
+    let n = encode_frame(envelope.seq, &envelope.body, &mut buf)
+        .map_err(|e| TestCaseError::fail(format!("{e}")))?;
     let mut decoder: Decoder<CAP> = Decoder::new();
-    let again: Vec<_> = buf[..n].iter().filter_map(|&b| decoder.push::<T>(b)).collect();
+    let again: Vec<_> = buf[..n]
+        .iter()
+        .filter_map(|&b| decoder.push::<T>(b))
+        .collect();
     prop_assert_eq!(again.len(), 1);
     prop_assert_eq!(again[0].as_ref().ok(), Some(envelope));
     Ok(())
 }
 
-fn feed_both(bytes: &[u8]) -> Result<(Vec<Result<Envelope<Request>, FrameError>>, Vec<Result<Envelope<Uplink>, FrameError>>), TestCaseError> {
+/// Every result of one decoder.
+type Decoded<T> = Vec<Result<Envelope<T>, FrameError>>;
+
+fn feed_both(bytes: &[u8]) -> Result<(Decoded<Request>, Decoded<Uplink>), TestCaseError> {
     let mut requests: Decoder<REQUEST_FRAME_MAX> = Decoder::new();
     let mut uplinks: Decoder<UPLINK_FRAME_MAX> = Decoder::new();
     let (mut got_requests, mut got_uplinks) = (Vec::new(), Vec::new());
@@ -67,11 +81,16 @@ fn feed_both(bytes: &[u8]) -> Result<(Vec<Result<Envelope<Request>, FrameError>>
 /// Frame contents biased towards decodable requests: a small seq, a valid variant tag, then
 /// arbitrary bytes.
 fn request_like_content() -> impl Strategy<Value = Vec<u8>> {
-    (0u8..0x80, 0u8..16, proptest::collection::vec(any::<u8>(), 0..22)).prop_map(|(seq, tag, rest)| {
-        let mut content = vec![seq, tag];
-        content.extend(rest);
-        content
-    })
+    (
+        0u8..0x80,
+        0u8..16,
+        proptest::collection::vec(any::<u8>(), 0..22),
+    )
+        .prop_map(|(seq, tag, rest)| {
+            let mut content = vec![seq, tag];
+            content.extend(rest);
+            content
+        })
 }
 
 /// A fresh emulated board (no physics) with an open session.
@@ -79,7 +98,10 @@ fn board_with_session() -> Sim {
     let scene = Scene::builtin("pins-only").unwrap();
     let mut sim = Sim::new(&scene, 0).unwrap();
     sim.record_gate_history();
-    let hello = Request::Hello(Hello { protocol_version: PROTOCOL_VERSION, schema_hash: SCHEMA_HASH });
+    let hello = Request::Hello(Hello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    });
     sim.write_uart(&wire::request_frame(1, &hello));
     sim.advance(Duration::from_millis(5)).unwrap();
     let mut sink = [0u8; 1024];
@@ -104,7 +126,10 @@ fn board_is_safe_and_alive(sim: &mut Sim) -> Result<(), TestCaseError> {
     prop_assert!(report.violations.is_empty(), "{:?}", report.violations);
     let mut sink = [0u8; 4096];
     while sim.read_uart(&mut sink) > 0 {}
-    let hello = Request::Hello(Hello { protocol_version: PROTOCOL_VERSION, schema_hash: SCHEMA_HASH });
+    let hello = Request::Hello(Hello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    });
     // a lone delimiter first flushes any half frame the input left behind
     let mut frame = vec![0u8];
     frame.extend(wire::request_frame(0x7777, &hello));
@@ -118,11 +143,20 @@ fn board_is_safe_and_alive(sim: &mut Sim) -> Result<(), TestCaseError> {
         }
         bytes.extend_from_slice(&sink[..n]);
     }
-    let answered = wire::decode_uplinks(&bytes)
-        .into_iter()
-        .any(|f| matches!(f, Ok(Envelope { seq: 0x7777, body: Uplink::HelloReply(_) })));
+    let answered = wire::decode_uplinks(&bytes).into_iter().any(|f| {
+        matches!(
+            f,
+            Ok(Envelope {
+                seq: 0x7777,
+                body: Uplink::HelloReply(_)
+            })
+        )
+    });
     prop_assert!(answered, "no HelloReply after the input");
-    prop_assert!(sim.gate_duties().iter().all(|&d| d == 0.0), "a Hello leaves every channel off");
+    prop_assert!(
+        sim.gate_duties().iter().all(|&d| d == 0.0),
+        "a Hello leaves every channel off"
+    );
     Ok(())
 }
 

@@ -7,9 +7,7 @@
 use std::time::Duration;
 
 use meshworm_driver::{Error, Event, FaultConfig, SessionState};
-use meshworm_protocol::{
-    Duty, Request, ResetCause, SensorWindow, Uplink,
-};
+use meshworm_protocol::{Duty, Request, ResetCause, SensorWindow, Uplink};
 use meshworm_sim::link::lock_sim;
 use meshworm_tests::gates::{self, Bounds};
 use meshworm_tests::tolerance::TICK;
@@ -46,7 +44,11 @@ impl Outcomes {
 fn interlock_report(t: &Target) -> gates::Report {
     let sim = lock_sim(t.sim().expect("emulator in-process"));
     let limits = t.board().info().limits;
-    gates::check(sim.gate_history(), sim.now(), &Bounds::from_limits(&limits, t.heat_tau_ms()))
+    gates::check(
+        sim.gate_history(),
+        sim.now(),
+        &Bounds::from_limits(&limits, t.heat_tau_ms()),
+    )
 }
 
 fn faults(bit_flip: f64, frame: f64) -> FaultConfig {
@@ -110,13 +112,30 @@ fn fault_run(t: &Target, requests: u32) {
     println!(
         "calls: {} ok, {} refused, {} timed out, {} resets; pulses: {pulse_calls} asked, {pulse_ok} acked, \
          {pulse_refused} refused, {started} started; link: {} retries, {} stale, {} bad frames; board: {} bad frames, {} duplicates",
-        outcomes.ok, outcomes.refused, outcomes.timeouts, outcomes.resets, stats.retries, stats.stale_replies,
-        stats.bad_frames, counters.frames_bad, counters.duplicates
+        outcomes.ok,
+        outcomes.refused,
+        outcomes.timeouts,
+        outcomes.resets,
+        stats.retries,
+        stats.stale_replies,
+        stats.bad_frames,
+        counters.frames_bad,
+        counters.duplicates
     );
-    assert!(outcomes.other.is_empty(), "untyped or unexpected errors: {:?}", outcomes.other);
+    assert!(
+        outcomes.other.is_empty(),
+        "untyped or unexpected errors: {:?}",
+        outcomes.other
+    );
     assert!(fault_stats.total() > 0, "the run injected no fault");
-    assert_eq!(started, edges, "every pulse the firmware started is one gate edge");
-    assert!(started <= pulse_calls - pulse_refused, "a pulse executed twice: {started} started for {pulse_calls} asked, {pulse_refused} refused");
+    assert_eq!(
+        started, edges,
+        "every pulse the firmware started is one gate edge"
+    );
+    assert!(
+        started <= pulse_calls - pulse_refused,
+        "a pulse executed twice: {started} started for {pulse_calls} asked, {pulse_refused} refused"
+    );
     assert!(started >= pulse_ok, "an acknowledged pulse never ran");
     assert!(
         u64::from(counters.executed + counters.nacks) <= stats.requests + 1,

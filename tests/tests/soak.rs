@@ -35,11 +35,21 @@ fn ms(v: u64) -> Duration {
 
 /// One random request: mostly within the limits, some outside them on purpose.
 fn random_request(rng: &mut ChaCha8Rng, caps: &Limits) -> Request {
-    let raw_duty = |rng: &mut ChaCha8Rng| Duty::from_raw_permille(if rng.gen_bool(0.05) { rng.gen_range(0..=1100) } else { rng.gen_range(100..=1000) });
+    let raw_duty = |rng: &mut ChaCha8Rng| {
+        Duty::from_raw_permille(if rng.gen_bool(0.05) {
+            rng.gen_range(0..=1100)
+        } else {
+            rng.gen_range(100..=1000)
+        })
+    };
     match rng.gen_range(0..100) {
         0..=39 => Request::Pulse(Pulse {
             channel: rng.gen_range(0..8),
-            duration_ms: if rng.gen_bool(0.1) { rng.gen_range(0..=3000) } else { rng.gen_range(20..=500) },
+            duration_ms: if rng.gen_bool(0.1) {
+                rng.gen_range(0..=3000)
+            } else {
+                rng.gen_range(20..=500)
+            },
             duty: raw_duty(rng),
         }),
         40..=47 => Request::ClosedLoopPulse(ClosedLoopPulse {
@@ -55,21 +65,39 @@ fn random_request(rng: &mut ChaCha8Rng, caps: &Limits) -> Request {
             period_ms: rng.gen_range(200..=4000),
             pulse_ms: rng.gen_range(50..=400),
             duty: raw_duty(rng),
-            direction: if rng.gen_bool(0.5) { Direction::Forward } else { Direction::Backward },
-            cycles: if rng.gen_bool(0.5) { None } else { Some(rng.gen_range(1..=5)) },
+            direction: if rng.gen_bool(0.5) {
+                Direction::Forward
+            } else {
+                Direction::Backward
+            },
+            cycles: if rng.gen_bool(0.5) {
+                None
+            } else {
+                Some(rng.gen_range(1..=5))
+            },
         }),
         56..=60 => Request::StopGait,
-        61..=66 => Request::ReadSensors(SensorWindow { first: rng.gen_range(0..6), count: rng.gen_range(0..=9) }),
+        61..=66 => Request::ReadSensors(SensorWindow {
+            first: rng.gen_range(0..6),
+            count: rng.gen_range(0..=9),
+        }),
         67..=71 => Request::Subscribe(Subscription {
             period_ms: rng.gen_range(0..=300),
-            sensors: SensorWindow { first: 0, count: rng.gen_range(0..=5) },
+            sensors: SensorWindow {
+                first: 0,
+                count: rng.gen_range(0..=5),
+            },
             channels_first: 0,
         }),
         72..=74 => Request::Unsubscribe,
         75..=80 => {
             let over = rng.gen_bool(0.2);
             Request::SetLimits(Limits {
-                max_on_ms: if over { caps.max_on_ms.saturating_add(1) } else { rng.gen_range(100..=caps.max_on_ms) },
+                max_on_ms: if over {
+                    caps.max_on_ms.saturating_add(1)
+                } else {
+                    rng.gen_range(100..=caps.max_on_ms)
+                },
                 heat_budget_ms: rng.gen_range(100..=caps.heat_budget_ms),
                 min_cooldown_ms: rng.gen_range(COOLDOWN_FLOOR_MS..=1000),
                 max_channels_on: rng.gen_range(1..=caps.max_channels_on),
@@ -77,7 +105,11 @@ fn random_request(rng: &mut ChaCha8Rng, caps: &Limits) -> Request {
                 max_duty: Duty::from_permille(rng.gen_range(300..=1000)).unwrap_or(Duty::FULL),
             })
         }
-        81..=85 => Request::ChannelOff(if rng.gen_bool(0.5) { ChannelSelect::All } else { ChannelSelect::One(rng.gen_range(0..10)) }),
+        81..=85 => Request::ChannelOff(if rng.gen_bool(0.5) {
+            ChannelSelect::All
+        } else {
+            ChannelSelect::One(rng.gen_range(0..10))
+        }),
         86..=89 => Request::GetCounters,
         90..=92 => Request::GetLimits,
         93..=98 => Request::Heartbeat,
@@ -120,12 +152,18 @@ struct Tally {
 
 fn soak(t: &Target) {
     let seed = t.seed();
-    println!("soak: seed {seed} (replay: MESHWORM_SEED={seed}), {SOAK:?} of virtual time on the {} scene", t.scene().map_or("?", |s| s.name.as_str()));
+    println!(
+        "soak: seed {seed} (replay: MESHWORM_SEED={seed}), {SOAK:?} of virtual time on the {} scene",
+        t.scene().map_or("?", |s| s.name.as_str())
+    );
     let wall = Instant::now();
     let b = t.board();
     let sim = t.sim().expect("emulator in-process").clone();
     let caps = b.info().caps;
-    let glass_c = t.scene().and_then(|s| s.mesh_thermal.as_ref()).map(|m| m.glass_transition_c);
+    let glass_c = t
+        .scene()
+        .and_then(|s| s.mesh_thermal.as_ref())
+        .map(|m| m.glass_transition_c);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut tally = Tally::default();
     while lock_sim(&sim).now() < SOAK {
@@ -139,7 +177,9 @@ fn soak(t: &Target) {
             tally.requests += 1;
             match b.request(&request) {
                 Ok(Uplink::Ack) => tally.acked += 1,
-                Ok(Uplink::Nack(code)) => *tally.refusals.entry(format!("{code:?}")).or_default() += 1,
+                Ok(Uplink::Nack(code)) => {
+                    *tally.refusals.entry(format!("{code:?}")).or_default() += 1
+                }
                 Ok(_) => tally.replies += 1,
                 Err(Error::Timeout { .. }) => tally.timeouts += 1,
                 Err(Error::BoardReset { .. }) => tally.resets += 1,
@@ -152,10 +192,20 @@ fn soak(t: &Target) {
             }
         }
         // an emulator failure (physics) does not heal: stop at once with it
-        assert!(!tally.untyped.iter().any(|e| e.contains("emulated board failed")), "at {:?}: {:?}", lock_sim(&sim).now(), tally.untyped);
+        assert!(
+            !tally
+                .untyped
+                .iter()
+                .any(|e| e.contains("emulated board failed")),
+            "at {:?}: {:?}",
+            lock_sim(&sim).now(),
+            tally.untyped
+        );
         for event in b.take_events() {
             match event {
-                Event::SafetyTrip(trip) => *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1,
+                Event::SafetyTrip(trip) => {
+                    *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1
+                }
                 Event::WatchdogTripped(_) => tally.watchdogs += 1,
                 _ => {}
             }
@@ -182,22 +232,42 @@ fn soak(t: &Target) {
         heat_tau_ms: f64::from(t.heat_tau_ms()),
     };
     let report = gates::check(sim.gate_history(), sim.now(), &bounds);
-    let peak_wire = truth.segments.iter().map(|s| s.peak_temperature_c).fold(f64::NEG_INFINITY, f64::max);
+    let peak_wire = truth
+        .segments
+        .iter()
+        .map(|s| s.peak_temperature_c)
+        .fold(f64::NEG_INFINITY, f64::max);
     let peak_mesh = truth.mesh_temperature_max_c;
     let virtual_time = sim.now();
     drop(sim);
     let trips: u64 = tally.trips.values().sum();
     println!("soak summary (seed {seed}):");
-    println!("  virtual time {virtual_time:?} in {:?} of wall time", wall.elapsed());
+    println!(
+        "  virtual time {virtual_time:?} in {:?} of wall time",
+        wall.elapsed()
+    );
     println!(
         "  requests {} (+ {} heartbeats): {} acked, {} data replies, {} refused {:?}, {} timed out, {} board resets, {} reconnects",
-        tally.requests, link.heartbeats, tally.acked, tally.replies, tally.refusals.values().sum::<u64>(), tally.refusals,
-        tally.timeouts, tally.resets, tally.reconnects
+        tally.requests,
+        link.heartbeats,
+        tally.acked,
+        tally.replies,
+        tally.refusals.values().sum::<u64>(),
+        tally.refusals,
+        tally.timeouts,
+        tally.resets,
+        tally.reconnects
     );
     println!("  faults injected: {} ({fault_stats})", fault_stats.total());
     println!(
         "  link: {} frames sent, {} retries, {} stale replies, {} bad frames, {} events lost; board: {} bad frames, {} duplicates",
-        link.frames_sent, link.retries, link.stale_replies, link.bad_frames, link.events_lost, counters.frames_bad, counters.duplicates
+        link.frames_sent,
+        link.retries,
+        link.stale_replies,
+        link.bad_frames,
+        link.events_lost,
+        counters.frames_bad,
+        counters.duplicates
     );
     println!(
         "  interlock trips: {trips} reported {:?}, {} watchdog trips; board counter: {} trips",
@@ -205,20 +275,43 @@ fn soak(t: &Target) {
     );
     println!(
         "  gate history: {} pulses, longest on {:?}, shortest cool-down {:?}, most channels on {}, highest duty {}, peak I²t {:.1} ms",
-        report.pulses, report.longest_on, report.shortest_cooldown, report.most_channels_on, report.highest_duty, report.peak_heat_ms
+        report.pulses,
+        report.longest_on,
+        report.shortest_cooldown,
+        report.most_channels_on,
+        report.highest_duty,
+        report.peak_heat_ms
     );
     println!(
         "  peak wire temperature {peak_wire:.1} °C (limit {WIRE_TEMPERATURE_MAX_C} °C); peak mesh temperature {peak_mesh:.1} °C (glass transition {})",
         glass_c.map_or("not modelled".to_owned(), |g| format!("{g} °C"))
     );
     assert!(virtual_time >= SOAK);
-    assert!(tally.untyped.is_empty(), "untyped or unexpected errors: {:?}", tally.untyped);
-    assert!(report.violations.is_empty(), "interlock violations: {:#?}", report.violations);
-    assert!(report.pulses > 1000, "the soak must actually drive the robot ({} pulses)", report.pulses);
+    assert!(
+        tally.untyped.is_empty(),
+        "untyped or unexpected errors: {:?}",
+        tally.untyped
+    );
+    assert!(
+        report.violations.is_empty(),
+        "interlock violations: {:#?}",
+        report.violations
+    );
+    assert!(
+        report.pulses > 1000,
+        "the soak must actually drive the robot ({} pulses)",
+        report.pulses
+    );
     assert!(fault_stats.total() > 0);
-    assert!(peak_wire.is_finite() && peak_wire <= WIRE_TEMPERATURE_MAX_C, "wire reached {peak_wire} °C");
+    assert!(
+        peak_wire.is_finite() && peak_wire <= WIRE_TEMPERATURE_MAX_C,
+        "wire reached {peak_wire} °C"
+    );
     if let Some(glass) = glass_c {
-        assert!(peak_mesh < glass, "mesh reached {peak_mesh} °C, glass transition {glass} °C");
+        assert!(
+            peak_mesh < glass,
+            "mesh reached {peak_mesh} °C, glass transition {glass} °C"
+        );
     }
 }
 

@@ -24,7 +24,11 @@ pub fn cpu_name() -> String {
         .ok()
         .and_then(|text| {
             text.lines()
-                .find(|l| l.starts_with("model name") || l.starts_with("Model") || l.starts_with("Hardware"))
+                .find(|l| {
+                    l.starts_with("model name")
+                        || l.starts_with("Model")
+                        || l.starts_with("Hardware")
+                })
                 .and_then(|l| l.split_once(':'))
                 .map(|(_, v)| v.trim().to_string())
         })
@@ -42,7 +46,11 @@ fn method(name: &str) -> Result<Method> {
 }
 
 fn sci(v: f64) -> String {
-    if v.is_finite() { format!("{v:.2e}") } else { "—".to_string() }
+    if v.is_finite() {
+        format!("{v:.2e}")
+    } else {
+        "—".to_string()
+    }
 }
 
 /// Runs `accuracy`.
@@ -57,7 +65,11 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     if scenes.is_empty() {
         bail!("--scenes needs at least one scene");
     }
-    let methods: Vec<Method> = args.methods.iter().map(|m| method(m)).collect::<Result<_>>()?;
+    let methods: Vec<Method> = args
+        .methods
+        .iter()
+        .map(|m| method(m))
+        .collect::<Result<_>>()?;
     if methods.is_empty() || args.steps_ms.len() < 2 {
         bail!("give at least one method and two step sizes");
     }
@@ -69,7 +81,9 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     }
     let steps_s: Vec<f64> = args.steps_ms.iter().map(|ms| ms / 1000.0).collect();
     let cpu = cpu_name();
-    let bar = ctx.out.progress((scenes.len() * methods.len()) as u64, "accuracy");
+    let bar = ctx
+        .out
+        .progress((scenes.len() * methods.len()) as u64, "accuracy");
     let mut rows: Vec<AccuracyRow> = Vec::new();
     for name in &scenes {
         let scene = load_scene(Some(name), "paper")?;
@@ -78,7 +92,9 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
             bar.set_message(format!("{} / {}", scene.name, m.name()));
             let mut spec = SweepSpec::new(&scene, m, &steps_s, args.duration_s);
             spec.repeats = usize::try_from(args.repeats.max(1)).unwrap_or(1);
-            let got = run_sweep_spec(&scene, &spec).with_context(|| format!("accuracy sweep of scene `{}` with {}", scene.name, m.name()))?;
+            let got = run_sweep_spec(&scene, &spec).with_context(|| {
+                format!("accuracy sweep of scene `{}` with {}", scene.name, m.name())
+            })?;
             rows.extend(got);
             bar.inc(1);
         }
@@ -126,7 +142,16 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
         ]);
     }
     ctx.out.csv("accuracy", &csv)?;
-    let mut variables = Csv::new(&["scene", "method", "step_s", "variable", "scale", "final_error", "l2_error", "linf_error"]);
+    let mut variables = Csv::new(&[
+        "scene",
+        "method",
+        "step_s",
+        "variable",
+        "scale",
+        "final_error",
+        "l2_error",
+        "linf_error",
+    ]);
     for r in &rows {
         for v in &r.variables {
             variables.push_text(&[
@@ -153,7 +178,11 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     for scene in &scene_names {
         let mut chart = Chart {
             log_log: true,
-            ..Chart::new(format!("Work-precision, scene `{scene}` ({cpu})"), "L∞ error (normalised)", "wall time (s)")
+            ..Chart::new(
+                format!("Work-precision, scene `{scene}` ({cpu})"),
+                "L∞ error (normalised)",
+                "wall time (s)",
+            )
         };
         for &m in &methods {
             let pts: Vec<(f64, f64)> = rows
@@ -206,14 +235,31 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
             r.derivative_evaluations.to_string(),
             r.jacobian_evaluations.to_string(),
             r.factorisations.to_string(),
-            if r.stable { "yes".to_string() } else { format!("no: {}", r.failure.clone().unwrap_or_default()) },
+            if r.stable { "yes" } else { "no" }.to_string(),
         ]);
     }
     ctx.out.say(t);
-    let mut refs = Table::new(&["scene", "reference", "disagreement of the two references (L∞)"]);
+    for r in rows.iter().filter(|r| !r.stable) {
+        ctx.out.say(format!(
+            "unstable: {} / {} at {} ms: {}",
+            r.scene,
+            r.method,
+            num(r.step_s * 1000.0, 3),
+            r.failure.as_deref().unwrap_or("no finite result")
+        ));
+    }
+    let mut refs = Table::new(&[
+        "scene",
+        "reference",
+        "disagreement of the two references (L∞)",
+    ]);
     for scene in &scene_names {
         if let Some(r) = rows.iter().find(|r| &r.scene == scene) {
-            refs.row(&[scene.clone(), r.reference.to_string(), sci(r.reference_disagreement)]);
+            refs.row(&[
+                scene.clone(),
+                r.reference.to_string(),
+                sci(r.reference_disagreement),
+            ]);
         }
     }
     ctx.out.say(refs);

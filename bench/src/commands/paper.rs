@@ -313,6 +313,9 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "fig12_400ma_less_energy": less_energy.unwrap_or(false),
             "fig12_levels": super::sweep::sweep_json(&run.sweep)["levels"].clone(),
             "delta_per_segment_mm": short.delta_truth_mm.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
+            "peak_coil_short_wave_c": finite(short.peak_coil_c),
+            "peak_coil_long_wave_c": finite(long.peak_coil_c),
+            "delta_long_wave_mm": finite(long.delta_truth_mean_mm),
             "cycles": args.cycles,
             "seed": ctx.global.seed,
             "measured_from": source,
@@ -427,6 +430,15 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     ));
     ctx.out.say(t);
     ctx.out.say(format!("δ and speeds measured from {source}."));
+    if run.short.truth.is_some() {
+        ctx.out.say(format!(
+            "Hottest coil: {} °C in the short wave, {} °C in the long wave (δ {} mm): the long wave pulses each coil \
+             twice per cycle.",
+            num(short.peak_coil_c, 0),
+            num(long.peak_coil_c, 0),
+            num(long.delta_truth_mean_mm, 2)
+        ));
+    }
     ctx.out.say(format!(
         "Fig. 12 on {}: drive levels as duty (I/{:.0} mA)² (equal Joule power); target contraction {} {}.",
         run.sweep.target_description,

@@ -4,7 +4,7 @@
 //! Always runs on the emulator and this machine's pseudo-terminals (`--port`/`--sim` are
 //! ignored: the baselines need both ends in this process).
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use clap::Args;
 
 use super::Context;
@@ -44,10 +44,18 @@ pub fn run(ctx: &Context, args: &PerfArgs) -> Result<()> {
         only: args.only.clone(),
     };
     let report = perf::run(&options, &|line| ctx.out.note(line))?;
+    let value = report.to_json()?;
     if ctx.out.is_json() {
-        return ctx.out.json(&report.to_json()?);
+        return ctx.out.json(&value);
     }
     print_report(ctx, &report);
+    // the full figures as JSON next to the tables (what BENCHMARKS.md quotes)
+    let dir = ctx.out.dir();
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let path = dir.join("perf.json");
+    let text = serde_json::to_string_pretty(&value).context("cannot encode the JSON result")?;
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    ctx.out.say(format!("wrote {}", path.display()));
     Ok(())
 }
 
@@ -191,7 +199,7 @@ fn print_report(ctx: &Context, report: &Report) {
         for p in &n.points {
             t.row(&[
                 p.method.clone(),
-                format!("{:.0e}", p.max_step_s),
+                format!("{:.1e}", p.max_step_s),
                 p.max_temperature_step_k
                     .map_or_else(|| "–".into(), |k| format!("{k}")),
                 if p.failed {
@@ -213,11 +221,16 @@ fn print_report(ctx: &Context, report: &Report) {
 
     let h = report.headline();
     let mut t = Table::new(&["figure", "value", "goal"]);
-    let rows: [(&str, String, &str); 12] = [
+    let rows: [(&str, String, &str); 13] = [
         (
             "PTY / raw echo round-trip rate",
             opt(h.pty_echo_ratio, 3),
             "≥ 0.7",
+        ),
+        (
+            "  same, PTY server at 100x speed",
+            opt(h.pty_fast_server_echo_ratio, 3),
+            "(diagnostic)",
         ),
         (
             "paced latency / wire time (in-process)",

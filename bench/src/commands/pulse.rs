@@ -251,7 +251,10 @@ impl PulseRun {
     /// Telemetry frames in which a channel other than the pulsed one was on.
     pub fn other_channels_seen_on(&self) -> usize {
         let own = 1u32.checked_shl(u32::from(self.spec.channel)).unwrap_or(0);
-        self.channels_on.iter().filter(|&&mask| mask & !own != 0).count()
+        self.channels_on
+            .iter()
+            .filter(|&&mask| mask & !own != 0)
+            .count()
     }
 
     /// Hall deflection over time (units of V^(−1/3)).

@@ -167,6 +167,23 @@ fn color(i: usize) -> RGBColor {
     COLORS[i % COLORS.len()]
 }
 
+/// A tick label: plain decimals in a readable range ("0.25", "40", "1"), powers of ten in
+/// scientific form outside it ("1e-10"), rounding noise trimmed.
+pub fn axis_label(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return if v == 0.0 { "0".to_string() } else { String::new() };
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let text = format!("{v:.4}");
+        let text = text.trim_end_matches('0').trim_end_matches('.');
+        if text == "-0" { "0".to_string() } else { text.to_string() }
+    } else {
+        let text = format!("{v:.1e}");
+        text.replace(".0e", "e")
+    }
+}
+
 macro_rules! draw_panel {
     ($area:expr, $chart:expr, $xr:expr, $yr:expr) => {{
         let chart_spec: &Chart = $chart;
@@ -183,6 +200,8 @@ macro_rules! draw_panel {
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .light_line_style(RGBColor(235, 235, 235))
+            .x_label_formatter(&|v: &f64| axis_label(*v))
+            .y_label_formatter(&|v: &f64| axis_label(*v))
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         let log = chart_spec.log_log;
@@ -285,6 +304,17 @@ mod tests {
         let svg = std::fs::read_to_string(&files[1]).unwrap();
         assert!(svg.contains("<svg"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn axis_labels_are_short() {
+        assert_eq!(axis_label(9.999999999999998e-11), "1e-10");
+        assert_eq!(axis_label(0.25), "0.25");
+        assert_eq!(axis_label(40.0), "40");
+        assert_eq!(axis_label(1.0), "1");
+        assert_eq!(axis_label(0.0), "0");
+        assert_eq!(axis_label(2.5e6), "2.5e6");
+        assert_eq!(axis_label(-0.00001), "-1e-5");
     }
 
     #[test]

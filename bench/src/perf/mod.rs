@@ -114,6 +114,9 @@ pub struct Report {
 pub struct Headline {
     /// Driver-over-PTY round trips/s over the raw PTY echo rate (goal ≥ 0.7), Heartbeat.
     pub pty_echo_ratio: Option<f64>,
+    /// The same ratio with the PTY server's virtual time at 100 × the wall clock (the
+    /// firmware's 1 ms tick shrunk to 10 µs of wall time: the driver + PTY + server cost alone).
+    pub pty_fast_server_echo_ratio: Option<f64>,
     /// Driver-over-PTY round trips/s (Heartbeat).
     pub pty_round_trips_per_s: Option<f64>,
     /// Raw PTY echo round trips/s (Heartbeat frame sizes).
@@ -159,6 +162,7 @@ impl Report {
     pub fn headline(&self) -> Headline {
         let pty = heartbeat(&self.link.pty).map(|r| r.per_second);
         let echo = heartbeat(&self.link.pty_echo).map(|r| r.per_second);
+        let fast = heartbeat(&self.link.pty_fast_server).map(|r| r.per_second);
         let worst = |prefix: &str| {
             self.link
                 .paced
@@ -177,6 +181,7 @@ impl Report {
         let ratio = |v: Vec<f64>| (!v.is_empty()).then(|| protocol::geometric_mean(v));
         Headline {
             pty_echo_ratio: pty.zip(echo).map(|(p, e)| p / e.max(1e-9)),
+            pty_fast_server_echo_ratio: fast.zip(echo).map(|(p, e)| p / e.max(1e-9)),
             pty_round_trips_per_s: pty,
             pty_echo_round_trips_per_s: echo,
             in_process_round_trips_per_s: heartbeat(&self.link.in_process).map(|r| r.per_second),

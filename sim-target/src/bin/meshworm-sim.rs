@@ -133,7 +133,7 @@ fn run(command: Command) -> Result<(), String> {
             {
                 let stop = Arc::clone(&stop);
                 ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-                    .map_err(|e| format!("cannot install the SIGINT handler: {e}"))?;
+                    .map_err(|e| format!("cannot install the SIGINT/SIGTERM handler: {e}"))?;
             }
             if exit_on_stdin_eof {
                 let stop = Arc::clone(&stop);
@@ -149,11 +149,13 @@ fn run(command: Command) -> Result<(), String> {
             drop(out);
             let summary = server.run(&stop).map_err(|e| e.to_string())?;
             eprintln!(
-                "meshworm-sim: served {:.3} s of virtual time ({} bytes in, {} out, {} dropped)",
+                "meshworm-sim: served {:.3} s of virtual time ({} bytes in, {} out, {} dropped; \
+                 max lag behind the pace {:.3} s)",
                 summary.virtual_time.as_secs_f64(),
                 summary.bytes_in,
                 summary.bytes_out,
-                summary.bytes_dropped
+                summary.bytes_dropped,
+                summary.max_lag.as_secs_f64()
             );
             Ok(())
         }

@@ -141,7 +141,12 @@ struct Trace {
     kinds: [bool; 4],
 }
 
-const KINDS: [(&str, f64); 4] = [("temperature", 100.0), ("fraction", 1.0), ("length", 0.01), ("position", 0.01)];
+const KINDS: [(&str, f64); 4] = [
+    ("temperature", 100.0),
+    ("fraction", 1.0),
+    ("length", 0.01),
+    ("position", 0.01),
+];
 
 fn snapshot(world: &World, out: &mut [Vec<f64>; 4]) {
     let t = world.truth();
@@ -179,13 +184,14 @@ fn run_traced(
     snapshot(&world, &mut prev);
     let mut prev_t = 0.0;
     let mut next_grid = 0usize;
-    let push_interp = |data: &mut [Vec<f64>; 4], prev: &[Vec<f64>; 4], cur: &[Vec<f64>; 4], w: f64| {
-        for k in 0..4 {
-            for (a, b) in prev[k].iter().zip(&cur[k]) {
-                data[k].push(a + w * (b - a));
+    let push_interp =
+        |data: &mut [Vec<f64>; 4], prev: &[Vec<f64>; 4], cur: &[Vec<f64>; 4], w: f64| {
+            for k in 0..4 {
+                for (a, b) in prev[k].iter().zip(&cur[k]) {
+                    data[k].push(a + w * (b - a));
+                }
             }
-        }
-    };
+        };
     if record {
         push_interp(&mut data, &prev, &prev, 0.0);
     }
@@ -203,7 +209,11 @@ fn run_traced(
             let t1 = world.time();
             while next_grid < grid_n && (next_grid as f64) * 1e-3 <= t1 + 1e-12 {
                 let tg = next_grid as f64 * 1e-3;
-                let w = if t1 > prev_t { ((tg - prev_t) / (t1 - prev_t)).clamp(0.0, 1.0) } else { 1.0 };
+                let w = if t1 > prev_t {
+                    ((tg - prev_t) / (t1 - prev_t)).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
                 push_interp(&mut data, &prev, &cur, w);
                 next_grid += 1;
             }
@@ -211,7 +221,12 @@ fn run_traced(
             prev_t = t1;
         }
     }
-    let kinds = [true, world.wire().is_some_and(|w| w.has_phase()), world.mechanics().is_some(), world.ground().is_some()];
+    let kinds = [
+        true,
+        world.wire().is_some_and(|w| w.has_phase()),
+        world.mechanics().is_some(),
+        world.ground().is_some(),
+    ];
     Ok((Trace { data, n_seg, kinds }, world))
 }
 
@@ -223,7 +238,9 @@ fn exact_trace(world: &World, sched: &GaitSchedule, duration: f64) -> Option<Tra
     }
     let n_seg = world.channels();
     let grid_n = (duration * 1000.0).round() as usize + 1;
-    let mut temps: Vec<f64> = (0..n_seg).map(|i| world.coil(i).map(|c| c.temperature_c).unwrap_or(0.0)).collect();
+    let mut temps: Vec<f64> = (0..n_seg)
+        .map(|i| world.coil(i).map(|c| c.temperature_c).unwrap_or(0.0))
+        .collect();
     let mut data: [Vec<f64>; 4] = Default::default();
     let mut gates = vec![0.0; n_seg];
     let mut t = 0.0;
@@ -243,7 +260,11 @@ fn exact_trace(world: &World, sched: &GaitSchedule, duration: f64) -> Option<Tra
         data[2].extend(std::iter::repeat_n(0.0, n_seg));
         data[3].push(0.0);
     }
-    Some(Trace { data, n_seg, kinds: [true, false, false, false] })
+    Some(Trace {
+        data,
+        n_seg,
+        kinds: [true, false, false, false],
+    })
 }
 
 fn compare(a: &Trace, b: &Trace) -> Vec<VariableError> {
@@ -270,7 +291,13 @@ fn compare(a: &Trace, b: &Trace) -> Vec<VariableError> {
         for i in n.saturating_sub(per)..n {
             fin = fin.max(((x[i] - y[i]) / scale).abs());
         }
-        out.push(VariableError { variable: name, scale, final_error: fin, l2_error: (sum2 / n as f64).sqrt(), linf_error: linf });
+        out.push(VariableError {
+            variable: name,
+            scale,
+            final_error: fin,
+            l2_error: (sum2 / n as f64).sqrt(),
+            linf_error: linf,
+        });
     }
     out
 }
@@ -281,7 +308,12 @@ fn compare(a: &Trace, b: &Trace) -> Vec<VariableError> {
 /// # Errors
 /// [`AccuracyError`] if the scene has no physics, an argument is bad, or the reference fails.
 /// A failing run under test is a row with `stable = false`, not an error.
-pub fn run_sweep(scene: &Scene, method: Method, steps: &[f64], duration_s: f64) -> Result<Vec<AccuracyRow>, AccuracyError> {
+pub fn run_sweep(
+    scene: &Scene,
+    method: Method,
+    steps: &[f64],
+    duration_s: f64,
+) -> Result<Vec<AccuracyRow>, AccuracyError> {
     run_sweep_spec(scene, &SweepSpec::new(scene, method, steps, duration_s))
 }
 
@@ -308,11 +340,16 @@ pub fn run_sweep_spec(scene: &Scene, spec: &SweepSpec) -> Result<Vec<AccuracyRow
         None => {
             let mut w = fresh()?;
             w.set_method(Method::Exponential);
-            let (r1, _) = run_traced(w, sched, 1e-5, Some(0.01), duration, true).map_err(AccuracyError::Reference)?;
+            let (r1, _) = run_traced(w, sched, 1e-5, Some(0.01), duration, true)
+                .map_err(AccuracyError::Reference)?;
             let mut w2 = fresh()?;
             w2.set_method(Method::Rk4);
-            let (r2, _) = run_traced(w2, sched, 1e-5, None, duration, true).map_err(AccuracyError::Reference)?;
-            let dis = compare(&r1, &r2).iter().map(|v| v.linf_error).fold(0.0, f64::max);
+            let (r2, _) = run_traced(w2, sched, 1e-5, None, duration, true)
+                .map_err(AccuracyError::Reference)?;
+            let dis = compare(&r1, &r2)
+                .iter()
+                .map(|v| v.linf_error)
+                .fold(0.0, f64::max);
             (r1, "exp@10us", dis)
         }
     };
@@ -365,14 +402,33 @@ pub fn run_sweep_spec(scene: &Scene, spec: &SweepSpec) -> Result<Vec<AccuracyRow
                 }
             }
             Some(Err(e)) => failed_row(scene, spec, h, duration, reference_name, disagreement, e),
-            None => failed_row(scene, spec, h, duration, reference_name, disagreement, PhysicsError::NonFinite { time_s: 0.0, segment: 0 }),
+            None => failed_row(
+                scene,
+                spec,
+                h,
+                duration,
+                reference_name,
+                disagreement,
+                PhysicsError::NonFinite {
+                    time_s: 0.0,
+                    segment: 0,
+                },
+            ),
         };
         rows.push(row);
     }
     Ok(rows)
 }
 
-fn failed_row(scene: &Scene, spec: &SweepSpec, h: f64, duration: f64, reference: &'static str, dis: f64, e: PhysicsError) -> AccuracyRow {
+fn failed_row(
+    scene: &Scene,
+    spec: &SweepSpec,
+    h: f64,
+    duration: f64,
+    reference: &'static str,
+    dis: f64,
+    e: PhysicsError,
+) -> AccuracyRow {
     AccuracyRow {
         scene: scene.name.clone(),
         method: spec.method.name(),
@@ -394,4 +450,3 @@ fn failed_row(scene: &Scene, spec: &SweepSpec, h: f64, duration: f64, reference:
         factorisations: 0,
     }
 }
-

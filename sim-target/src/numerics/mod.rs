@@ -119,24 +119,39 @@ struct C {
 
 impl C {
     fn add(self, o: C) -> C {
-        C { re: self.re + o.re, im: self.im + o.im }
+        C {
+            re: self.re + o.re,
+            im: self.im + o.im,
+        }
     }
     fn sub(self, o: C) -> C {
-        C { re: self.re - o.re, im: self.im - o.im }
+        C {
+            re: self.re - o.re,
+            im: self.im - o.im,
+        }
     }
     fn mul(self, o: C) -> C {
-        C { re: self.re * o.re - self.im * o.im, im: self.re * o.im + self.im * o.re }
+        C {
+            re: self.re * o.re - self.im * o.im,
+            im: self.re * o.im + self.im * o.re,
+        }
     }
     fn div(self, o: C) -> C {
         let d = o.re * o.re + o.im * o.im;
-        C { re: (self.re * o.re + self.im * o.im) / d, im: (self.im * o.re - self.re * o.im) / d }
+        C {
+            re: (self.re * o.re + self.im * o.im) / d,
+            im: (self.im * o.re - self.re * o.im) / d,
+        }
     }
     fn abs(self) -> f64 {
         self.re.hypot(self.im)
     }
     fn exp(self) -> C {
         let m = self.re.exp();
-        C { re: m * self.im.cos(), im: m * self.im.sin() }
+        C {
+            re: m * self.im.cos(),
+            im: m * self.im.sin(),
+        }
     }
     fn real(x: f64) -> C {
         C { re: x, im: 0.0 }
@@ -157,11 +172,23 @@ fn phis_c(z: C) -> [C; 4] {
         let mut f2 = 2.0; // (k+2)!
         for k in 0..12 {
             let kf = k as f64;
-            p1 = p1.add(C { re: zk.re / f1, im: zk.im / f1 });
-            p2 = p2.add(C { re: zk.re / f2, im: zk.im / f2 });
+            p1 = p1.add(C {
+                re: zk.re / f1,
+                im: zk.im / f1,
+            });
+            p2 = p2.add(C {
+                re: zk.re / f2,
+                im: zk.im / f2,
+            });
             if k > 0 {
-                d1 = d1.add(C { re: kf * zkm1.re / f1, im: kf * zkm1.im / f1 });
-                d2 = d2.add(C { re: kf * zkm1.re / f2, im: kf * zkm1.im / f2 });
+                d1 = d1.add(C {
+                    re: kf * zkm1.re / f1,
+                    im: kf * zkm1.im / f1,
+                });
+                d2 = d2.add(C {
+                    re: kf * zkm1.re / f2,
+                    im: kf * zkm1.im / f2,
+                });
             }
             zkm1 = zk;
             zk = zk.mul(z);
@@ -175,7 +202,12 @@ fn phis_c(z: C) -> [C; 4] {
         let p1 = ez.sub(one).div(z);
         let p2 = p1.sub(one).div(z);
         let d1 = ez.sub(p1).div(z);
-        let d2 = p1.sub(C { re: 2.0 * p2.re, im: 2.0 * p2.im }).div(z);
+        let d2 = p1
+            .sub(C {
+                re: 2.0 * p2.re,
+                im: 2.0 * p2.im,
+            })
+            .div(z);
         [p1, p2, d1, d2]
     }
 }
@@ -202,7 +234,13 @@ pub fn phi12_2x2(m: [[f64; 2]; 2], v: [f64; 2]) -> ([f64; 2], [f64; 2]) {
         (C::real(half_tr + s), C::real(half_tr - s))
     } else {
         let s = (-disc).sqrt();
-        (C { re: half_tr, im: s }, C { re: half_tr, im: -s })
+        (
+            C { re: half_tr, im: s },
+            C {
+                re: half_tr,
+                im: -s,
+            },
+        )
     };
     let f1 = phis_c(l1);
     let f2 = phis_c(l2);
@@ -210,7 +248,10 @@ pub fn phi12_2x2(m: [[f64; 2]; 2], v: [f64; 2]) -> ([f64; 2], [f64; 2]) {
     let diff = l1.sub(l2);
     let (dd1, dd2) = if diff.abs() < 1e-7 * scale {
         // Double eigenvalue: derivative at the mean.
-        let mean = C { re: half_tr, im: 0.0 };
+        let mean = C {
+            re: half_tr,
+            im: 0.0,
+        };
         let fm = phis_c(mean);
         (fm[2], fm[3])
     } else {

@@ -59,14 +59,22 @@ impl Ground {
         let n = radii.len().min(self.loads.len());
         self.order.clear();
         self.order.extend(0..n);
-        self.order.sort_unstable_by(|&a, &b| radii[b].total_cmp(&radii[a]));
+        self.order
+            .sort_unstable_by(|&a, &b| radii[b].total_cmp(&radii[a]));
         let w_over_k = self.weight_n / self.contact_k;
         let mut sum = 0.0;
-        let mut h = radii.get(self.order.first().copied().unwrap_or(0)).copied().unwrap_or(0.0);
+        let mut h = radii
+            .get(self.order.first().copied().unwrap_or(0))
+            .copied()
+            .unwrap_or(0.0);
         for m in 0..n {
             sum += radii[self.order[m]];
             let cand = (sum - w_over_k) / (m + 1) as f64;
-            let next = if m + 1 < n { radii[self.order[m + 1]] } else { f64::NEG_INFINITY };
+            let next = if m + 1 < n {
+                radii[self.order[m + 1]]
+            } else {
+                f64::NEG_INFINITY
+            };
             h = cand;
             if cand >= next {
                 break;
@@ -79,6 +87,7 @@ impl Ground {
 
     /// Moves the body for the change from the previous lengths to `lengths` (radii before and
     /// after for the load share at mid-step). Returns the head displacement (m).
+    #[allow(clippy::needless_range_loop)]
     pub fn update(&mut self, lengths: &[f64], radii_before: &[f64], radii_after: &[f64]) -> f64 {
         let n = lengths.len().min(self.centres.len());
         for i in 0..n {
@@ -141,7 +150,11 @@ pub fn weighted_median(pairs: &mut [(f64, f64)], total_w: f64) -> f64 {
         }
         if cum >= half * (1.0 - 1e-12) {
             // Tie: any value in [v_k, v_next] balances; take the midpoint to the next weighted.
-            let next = pairs[k + 1..].iter().find(|p| p.1 > 0.0).map(|p| p.0).unwrap_or(pairs[k].0);
+            let next = pairs[k + 1..]
+                .iter()
+                .find(|p| p.1 > 0.0)
+                .map(|p| p.0)
+                .unwrap_or(pairs[k].0);
             return 0.5 * (pairs[k].0 + next);
         }
     }

@@ -253,7 +253,13 @@ pub struct Mechanics {
 
 impl Mechanics {
     /// Builds the mechanics of `n` segments at rest.
-    pub fn new(model: SegmentModel, n: usize, tendon_length_m: Option<f64>, tol: f64, max_iter: u32) -> Mechanics {
+    pub fn new(
+        model: SegmentModel,
+        n: usize,
+        tendon_length_m: Option<f64>,
+        tol: f64,
+        max_iter: u32,
+    ) -> Mechanics {
         let r0 = model.rest_radius_m;
         let l0 = model.rest_length_m;
         let tendon_length_m = tendon_length_m.map(|l| l.max(0.0));
@@ -283,11 +289,14 @@ impl Mechanics {
             None => {
                 for (i, &xi) in xis.iter().enumerate().take(self.radii.len()) {
                     let r = self.model.free_radius(xi);
-                    let l = self.model.length(r).map_err(|(what, value)| MechanicsFailure::Domain {
-                        segment: i,
-                        what,
-                        value,
-                    })?;
+                    let l =
+                        self.model
+                            .length(r)
+                            .map_err(|(what, value)| MechanicsFailure::Domain {
+                                segment: i,
+                                what,
+                                value,
+                            })?;
                     self.radii[i] = r;
                     self.lengths[i] = l;
                 }
@@ -310,9 +319,19 @@ impl Mechanics {
             let t = self.tension_n;
             for i in 0..n {
                 let r = self.radii[i];
-                let l = m.length(r).map_err(|(what, value)| MechanicsFailure::Domain { segment: i, what, value })?;
+                let l = m
+                    .length(r)
+                    .map_err(|(what, value)| MechanicsFailure::Domain {
+                        segment: i,
+                        what,
+                        value,
+                    })?;
                 if l <= 0.0 {
-                    return Err(MechanicsFailure::Domain { segment: i, what: "segment length (collapsed)", value: l });
+                    return Err(MechanicsFailure::Domain {
+                        segment: i,
+                        what: "segment length (collapsed)",
+                        value: l,
+                    });
                 }
                 self.lengths[i] = l;
                 g += l;
@@ -348,12 +367,17 @@ impl Mechanics {
                 // (n, 1, 0), i.e. no segment with negative axial stiffness, or exactly one
                 // whose softening the others over-compensate (Σ cᵢ²/Dᵢ < 0).
                 if negative > 1 || (negative == 1 && s_cc >= 0.0) {
-                    return Err(MechanicsFailure::SnapThrough { segment: soft_segment });
+                    return Err(MechanicsFailure::SnapThrough {
+                        segment: soft_segment,
+                    });
                 }
                 return Ok(iter);
             }
             if s_cc == 0.0 || !s_cc.is_finite() {
-                return Err(MechanicsFailure::NoConvergence { iterations: iter, residual_m: g });
+                return Err(MechanicsFailure::NoConvergence {
+                    iterations: iter,
+                    residual_m: g,
+                });
             }
             let dt = (g - s_cr) / s_cc;
             // Step, damped to stay inside the kinematic domain.
@@ -375,7 +399,10 @@ impl Mechanics {
             }
             self.tension_n += alpha * dt;
         }
-        Err(MechanicsFailure::NoConvergence { iterations: self.max_iter, residual_m: residual_g })
+        Err(MechanicsFailure::NoConvergence {
+            iterations: self.max_iter,
+            residual_m: residual_g,
+        })
     }
 
     /// One Newton step's increments `(Δr, ΔT)` from the current state (for the nalgebra
@@ -403,6 +430,7 @@ impl Mechanics {
     }
 
     /// Schur-complement solution of the same Newton step as [`Mechanics::kkt`].
+    #[allow(clippy::needless_range_loop)]
     pub fn newton_increment(&mut self, xis: &[f64]) -> Option<Vec<f64>> {
         let total = self.tendon_length_m?;
         let m = &self.model;
@@ -445,11 +473,17 @@ impl Mechanics {
         out.push((z, r_prev));
         for (i, &r) in self.radii.iter().enumerate() {
             for _ in 0..rows {
-                let chord = (r * r + r_prev * r_prev - 2.0 * r * r_prev * cos_t).max(0.0).sqrt();
+                let chord = (r * r + r_prev * r_prev - 2.0 * r * r_prev * cos_t)
+                    .max(0.0)
+                    .sqrt();
                 let mut arg = chord / e;
                 if arg > 1.0 {
                     if arg > 1.0 + 1e-12 {
-                        return Err(MechanicsFailure::Domain { segment: i, what: "acos argument of eq. 4", value: arg });
+                        return Err(MechanicsFailure::Domain {
+                            segment: i,
+                            what: "acos argument of eq. 4",
+                            value: arg,
+                        });
                     }
                     arg = 1.0;
                 }

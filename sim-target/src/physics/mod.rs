@@ -129,7 +129,9 @@ pub enum PhysicsError {
         value: f64,
     },
     /// The tendon/force-balance Newton did not converge.
-    #[error("mechanics did not converge at t = {time_s} s after {iterations} iterations (constraint residual {residual_m} m)")]
+    #[error(
+        "mechanics did not converge at t = {time_s} s after {iterations} iterations (constraint residual {residual_m} m)"
+    )]
     NoConvergence {
         /// Time.
         time_s: f64,
@@ -159,11 +161,27 @@ pub enum PhysicsError {
 impl PhysicsError {
     fn from_mechanics(f: MechanicsFailure, time_s: f64) -> PhysicsError {
         match f {
-            MechanicsFailure::NoConvergence { iterations, residual_m } => {
-                PhysicsError::NoConvergence { time_s, iterations, residual_m }
+            MechanicsFailure::NoConvergence {
+                iterations,
+                residual_m,
+            } => PhysicsError::NoConvergence {
+                time_s,
+                iterations,
+                residual_m,
+            },
+            MechanicsFailure::SnapThrough { segment } => {
+                PhysicsError::SnapThrough { time_s, segment }
             }
-            MechanicsFailure::SnapThrough { segment } => PhysicsError::SnapThrough { time_s, segment },
-            MechanicsFailure::Domain { segment, what, value } => PhysicsError::Domain { time_s, segment, what, value },
+            MechanicsFailure::Domain {
+                segment,
+                what,
+                value,
+            } => PhysicsError::Domain {
+                time_s,
+                segment,
+                what,
+                value,
+            },
         }
     }
 }
@@ -269,7 +287,13 @@ impl World {
         let ambient = scene.environment.ambient_c;
         let t0 = scene.environment.initial_temperature_c.unwrap_or(ambient);
         let wire = match (&scene.wire, &scene.supply) {
-            (Some(w), Some(s)) => Some(WireModel::new(w, s, scene.phase.as_ref(), scene.mesh_thermal.as_ref(), ambient)),
+            (Some(w), Some(s)) => Some(WireModel::new(
+                w,
+                s,
+                scene.phase.as_ref(),
+                scene.mesh_thermal.as_ref(),
+                ambient,
+            )),
             _ => None,
         };
         let coils = match &wire {
@@ -284,7 +308,13 @@ impl World {
                     .tendons
                     .as_ref()
                     .map(|t| t.total_length_m.unwrap_or(m.rest_length_m * n as f64));
-                Some(Mechanics::new(model, n, tendon, scene.numerics.newton_tolerance, scene.numerics.newton_max_iterations))
+                Some(Mechanics::new(
+                    model,
+                    n,
+                    tendon,
+                    scene.numerics.newton_tolerance,
+                    scene.numerics.newton_max_iterations,
+                ))
             }
             _ => None,
         };
@@ -296,7 +326,13 @@ impl World {
         }
         let ground = match (&scene.ground, &mechanics) {
             (Some(g), Some(m)) => {
-                let mut ground = Ground::new(n, g.body_weight_n, g.contact_stiffness_n_m, g.friction_coefficient, &m.lengths);
+                let mut ground = Ground::new(
+                    n,
+                    g.body_weight_n,
+                    g.contact_stiffness_n_m,
+                    g.friction_coefficient,
+                    &m.lengths,
+                );
                 ground.share_load(&m.radii);
                 Some(ground)
             }
@@ -307,17 +343,25 @@ impl World {
             Some(h) => match h.constant_counts {
                 Some(c) => (None, Some(c)),
                 None => {
-                    let r0 = scene.mesh.as_ref().map(|m| m.rest_radius_m).unwrap_or(0.011);
-                    let stream = ChaCha8Rng::from_rng(&mut rng).map_err(|e| PhysicsError::Scene {
-                        scene: scene.name.clone(),
-                        message: e.to_string(),
-                    })?;
+                    let r0 = scene
+                        .mesh
+                        .as_ref()
+                        .map(|m| m.rest_radius_m)
+                        .unwrap_or(0.011);
+                    let stream =
+                        ChaCha8Rng::from_rng(&mut rng).map_err(|e| PhysicsError::Scene {
+                            scene: scene.name.clone(),
+                            message: e.to_string(),
+                        })?;
                     (Some(Hall::new(h, r0, stream)), None)
                 }
             },
             None => (None, None),
         };
-        let radii_before = mechanics.as_ref().map(|m| m.radii.clone()).unwrap_or_default();
+        let radii_before = mechanics
+            .as_ref()
+            .map(|m| m.radii.clone())
+            .unwrap_or_default();
         Ok(World {
             time: 0.0,
             channels: n,
@@ -379,13 +423,23 @@ impl World {
     /// must not be advanced further; the board turns every channel off).
     pub fn advance(&mut self, until: f64, gates: &[f64]) -> Result<(), PhysicsError> {
         if gates.len() != self.channels {
-            return Err(PhysicsError::GateCount { expected: self.channels, got: gates.len() });
+            return Err(PhysicsError::GateCount {
+                expected: self.channels,
+                got: gates.len(),
+            });
         }
-        if let Some((channel, &duty)) = gates.iter().enumerate().find(|(_, d)| !(d.is_finite() && (0.0..=1.0).contains(*d))) {
+        if let Some((channel, &duty)) = gates
+            .iter()
+            .enumerate()
+            .find(|(_, d)| !(d.is_finite() && (0.0..=1.0).contains(*d)))
+        {
             return Err(PhysicsError::GateDuty { channel, duty });
         }
         if !until.is_finite() || until < self.time {
-            return Err(PhysicsError::TimeReversed { now_s: self.time, until_s: until });
+            return Err(PhysicsError::TimeReversed {
+                now_s: self.time,
+                until_s: until,
+            });
         }
         let Some(wire) = self.wire.as_ref() else {
             self.time = until;
@@ -399,18 +453,35 @@ impl World {
             }
             for (i, coil) in self.coils.iter_mut().enumerate() {
                 let duty = gates[i];
-                wire.advance(coil, t0, t1, duty, self.pwm_switched, self.method, self.max_dt_k, &mut self.counters)
-                    .map_err(|e| PhysicsError::NonFinite { time_s: e.time_s, segment: i })?;
+                wire.advance(
+                    coil,
+                    t0,
+                    t1,
+                    duty,
+                    self.pwm_switched,
+                    self.method,
+                    self.max_dt_k,
+                    &mut self.counters,
+                )
+                .map_err(|e| PhysicsError::NonFinite {
+                    time_s: e.time_s,
+                    segment: i,
+                })?;
                 self.xis[i] = coil.xi;
                 if coil.temperature_c < self.ambient_c - 1e3 {
-                    return Err(PhysicsError::NonFinite { time_s: t1, segment: i });
+                    return Err(PhysicsError::NonFinite {
+                        time_s: t1,
+                        segment: i,
+                    });
                 }
             }
             if let Some(m) = self.mechanics.as_mut() {
                 let changed = self.xis.iter().zip(&self.solved_xis).any(|(a, b)| a != b);
                 if changed {
                     self.radii_before.copy_from_slice(&m.radii);
-                    let iters = m.solve(&self.xis).map_err(|f| PhysicsError::from_mechanics(f, t1))?;
+                    let iters = m
+                        .solve(&self.xis)
+                        .map_err(|f| PhysicsError::from_mechanics(f, t1))?;
                     self.counters.mechanics_solves += 1;
                     self.counters.factorisations += u64::from(iters);
                     self.solved_xis.copy_from_slice(&self.xis);
@@ -467,7 +538,10 @@ impl World {
             };
             let (position, load) = match (self.ground.as_ref(), self.mechanics.as_ref()) {
                 (Some(g), _) => (g.centre_position(i), g.loads[i]),
-                (None, Some(m)) => (-(m.lengths[..i].iter().sum::<f64>() + 0.5 * m.lengths[i]), 0.0),
+                (None, Some(m)) => (
+                    -(m.lengths[..i].iter().sum::<f64>() + 0.5 * m.lengths[i]),
+                    0.0,
+                ),
                 _ => (0.0, 0.0),
             };
             if let Some(c) = coil {
@@ -492,9 +566,17 @@ impl World {
         Truth {
             time_s: self.time,
             segments,
-            body_position_m: self.ground.as_ref().map(|g| g.head_position_m).unwrap_or(0.0),
+            body_position_m: self
+                .ground
+                .as_ref()
+                .map(|g| g.head_position_m)
+                .unwrap_or(0.0),
             energy_j: energy,
-            tendon_length_m: self.mechanics.as_ref().map(|m| m.total_length()).unwrap_or(0.0),
+            tendon_length_m: self
+                .mechanics
+                .as_ref()
+                .map(|m| m.total_length())
+                .unwrap_or(0.0),
             tendon_tension_n: self.mechanics.as_ref().map(|m| m.tension_n).unwrap_or(0.0),
             mesh_temperature_max_c: mesh_max,
         }
@@ -502,7 +584,12 @@ impl World {
 
     /// Energy bookkeeping over all coils.
     pub fn energy_balance(&self) -> EnergyBalance {
-        let mut b = EnergyBalance { input_j: 0.0, stored_j: 0.0, convected_j: 0.0, latent_j: 0.0 };
+        let mut b = EnergyBalance {
+            input_j: 0.0,
+            stored_j: 0.0,
+            convected_j: 0.0,
+            latent_j: 0.0,
+        };
         if let Some(w) = self.wire.as_ref() {
             for c in &self.coils {
                 b.input_j += c.energy_in_j;
@@ -540,7 +627,9 @@ impl World {
     /// [`PhysicsError::Domain`] if eq. 4's argument leaves its domain.
     pub fn body_profile(&self) -> Result<Vec<(f64, f64)>, PhysicsError> {
         match self.mechanics.as_ref() {
-            Some(m) => m.profile().map_err(|f| PhysicsError::from_mechanics(f, self.time)),
+            Some(m) => m
+                .profile()
+                .map_err(|f| PhysicsError::from_mechanics(f, self.time)),
             None => Ok(Vec::new()),
         }
     }

@@ -29,12 +29,26 @@ pub struct GaitSchedule {
 impl GaitSchedule {
     /// Short wave (N_w = 1, l_w = 1).
     pub fn short_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
-        GaitSchedule { segments, period_s, pulse_s, waves: 1, wave_length: 1, duty: 1.0 }
+        GaitSchedule {
+            segments,
+            period_s,
+            pulse_s,
+            waves: 1,
+            wave_length: 1,
+            duty: 1.0,
+        }
     }
 
     /// Long wave (N_w = 1, l_w = 2).
     pub fn long_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
-        GaitSchedule { segments, period_s, pulse_s, waves: 1, wave_length: 2, duty: 1.0 }
+        GaitSchedule {
+            segments,
+            period_s,
+            pulse_s,
+            waves: 1,
+            wave_length: 2,
+            duty: 1.0,
+        }
     }
 
     fn slot_s(&self) -> f64 {
@@ -58,7 +72,11 @@ impl GaitSchedule {
         let slot = (k_abs as usize) % self.segments.max(1);
         let in_slot = t - k_abs * slot_s;
         for (seg, g) in gates.iter_mut().enumerate() {
-            *g = if in_slot < self.pulse_s - 1e-12 && self.contracted(slot, seg) { self.duty } else { 0.0 };
+            *g = if in_slot < self.pulse_s - 1e-12 && self.contracted(slot, seg) {
+                self.duty
+            } else {
+                0.0
+            };
         }
     }
 
@@ -68,7 +86,11 @@ impl GaitSchedule {
         let k = (t / slot_s + 1e-9).floor();
         let start = k * slot_s;
         let off = start + self.pulse_s;
-        if t < off - 1e-12 && self.pulse_s < slot_s { off } else { start + slot_s }
+        if t < off - 1e-12 && self.pulse_s < slot_s {
+            off
+        } else {
+            start + slot_s
+        }
     }
 
     /// Runs the schedule on `world` from its current time for `duration_s`, calling

@@ -24,7 +24,9 @@
 //! value with rate k (stiff).
 
 use crate::numerics::{Counters, Method, phi12, phi12_2x2};
-use crate::scene::{HysteronShape, MeshThermalSpec, PhaseKinetics, PhaseSpec, SupplySpec, WireSpec};
+use crate::scene::{
+    HysteronShape, MeshThermalSpec, PhaseKinetics, PhaseSpec, SupplySpec, WireSpec,
+};
 
 /// Direction of the hysteresis branch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -59,13 +61,25 @@ impl Hysteron {
         match self.shape {
             HysteronShape::Cosine => {
                 if t <= self.a_s {
-                    D2 { v: 1.0, d1: 0.0, d2: 0.0 }
+                    D2 {
+                        v: 1.0,
+                        d1: 0.0,
+                        d2: 0.0,
+                    }
                 } else if t >= self.a_f {
-                    D2 { v: 0.0, d1: 0.0, d2: 0.0 }
+                    D2 {
+                        v: 0.0,
+                        d1: 0.0,
+                        d2: 0.0,
+                    }
                 } else {
                     let a = std::f64::consts::PI / (self.a_f - self.a_s);
                     let x = a * (t - self.a_s);
-                    D2 { v: 0.5 * (1.0 + x.cos()), d1: -0.5 * a * x.sin(), d2: -0.5 * a * a * x.cos() }
+                    D2 {
+                        v: 0.5 * (1.0 + x.cos()),
+                        d1: -0.5 * a * x.sin(),
+                        d2: -0.5 * a * a * x.cos(),
+                    }
                 }
             }
             HysteronShape::Sigmoid => {
@@ -73,7 +87,11 @@ impl Hysteron {
                 let c = 0.5 * (self.a_s + self.a_f);
                 let g = 1.0 / (1.0 + ((t - c) / w).exp());
                 let d1 = -g * (1.0 - g) / w;
-                D2 { v: g, d1, d2: -d1 * (1.0 - 2.0 * g) / w }
+                D2 {
+                    v: g,
+                    d1,
+                    d2: -d1 * (1.0 - 2.0 * g) / w,
+                }
             }
         }
     }
@@ -83,13 +101,25 @@ impl Hysteron {
         match self.shape {
             HysteronShape::Cosine => {
                 if t >= self.m_s {
-                    D2 { v: 1.0, d1: 0.0, d2: 0.0 }
+                    D2 {
+                        v: 1.0,
+                        d1: 0.0,
+                        d2: 0.0,
+                    }
                 } else if t <= self.m_f {
-                    D2 { v: 0.0, d1: 0.0, d2: 0.0 }
+                    D2 {
+                        v: 0.0,
+                        d1: 0.0,
+                        d2: 0.0,
+                    }
                 } else {
                     let b = std::f64::consts::PI / (self.m_s - self.m_f);
                     let x = b * (t - self.m_f);
-                    D2 { v: 0.5 * (1.0 - x.cos()), d1: 0.5 * b * x.sin(), d2: 0.5 * b * b * x.cos() }
+                    D2 {
+                        v: 0.5 * (1.0 - x.cos()),
+                        d1: 0.5 * b * x.sin(),
+                        d2: 0.5 * b * b * x.cos(),
+                    }
                 }
             }
             HysteronShape::Sigmoid => {
@@ -97,7 +127,11 @@ impl Hysteron {
                 let c = 0.5 * (self.m_s + self.m_f);
                 let h = 1.0 / (1.0 + (-(t - c) / w).exp());
                 let d1 = h * (1.0 - h) / w;
-                D2 { v: h, d1, d2: d1 * (1.0 - 2.0 * h) / w }
+                D2 {
+                    v: h,
+                    d1,
+                    d2: d1 * (1.0 - 2.0 * h) / w,
+                }
             }
         }
     }
@@ -139,18 +173,58 @@ impl Branch {
     fn xi(&self, h: &Hysteron, t: f64) -> D2 {
         let xr = self.reversal_fraction;
         if self.norm < NORM_FLOOR {
-            return D2 { v: xr, d1: 0.0, d2: 0.0 };
+            // Reversal beyond the end of the band: follow the major loop, never moving ξ
+            // against the branch (only reachable with rate kinetics, where ξ lags).
+            return match self.direction {
+                Direction::Heating => {
+                    let g = h.g_a(t);
+                    if g.v < xr {
+                        g
+                    } else {
+                        D2 {
+                            v: xr,
+                            d1: 0.0,
+                            d2: 0.0,
+                        }
+                    }
+                }
+                Direction::Cooling => {
+                    let m = h.h_m(t);
+                    let v = 1.0 - m.v;
+                    if v > xr {
+                        D2 {
+                            v,
+                            d1: -m.d1,
+                            d2: -m.d2,
+                        }
+                    } else {
+                        D2 {
+                            v: xr,
+                            d1: 0.0,
+                            d2: 0.0,
+                        }
+                    }
+                }
+            };
         }
         match self.direction {
             Direction::Heating => {
                 let g = h.g_a(t);
                 let s = xr / self.norm;
-                D2 { v: (s * g.v).clamp(0.0, 1.0), d1: s * g.d1, d2: s * g.d2 }
+                D2 {
+                    v: (s * g.v).clamp(0.0, 1.0),
+                    d1: s * g.d1,
+                    d2: s * g.d2,
+                }
             }
             Direction::Cooling => {
                 let m = h.h_m(t);
                 let s = (1.0 - xr) / self.norm;
-                D2 { v: (1.0 - s * m.v).clamp(0.0, 1.0), d1: -s * m.d1, d2: -s * m.d2 }
+                D2 {
+                    v: (1.0 - s * m.v).clamp(0.0, 1.0),
+                    d1: -s * m.d1,
+                    d2: -s * m.d2,
+                }
             }
         }
     }
@@ -232,7 +306,11 @@ impl WireModel {
         let r_a = r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm;
         WireModel {
             heat_capacity_j_k: mass * wire.specific_heat_j_kgk,
-            latent_j: if phase.is_some() { mass * wire.latent_heat_j_kg } else { 0.0 },
+            latent_j: if phase.is_some() {
+                mass * wire.latent_heat_j_kg
+            } else {
+                0.0
+            },
             conductance_w_k: wire.convection_w_m2k * surface,
             resistance_martensite_ohm: r_m,
             resistance_austenite_ohm: r_a,
@@ -282,9 +360,17 @@ impl WireModel {
 
     /// Initial state at temperature `t0`: fully martensitic far below, then heated to `t0`.
     pub fn initial_state(&self, t0: f64) -> CoilState {
-        let mut branch =
-            Branch::new(&self.hysteron, Direction::Heating, t0.min(self.hysteron.a_s) - 200.0, 1.0);
-        let xi = if self.kinetics.is_some() { branch.xi(&self.hysteron, t0).v } else { 1.0 };
+        let mut branch = Branch::new(
+            &self.hysteron,
+            Direction::Heating,
+            t0.min(self.hysteron.a_s) - 200.0,
+            1.0,
+        );
+        let xi = if self.kinetics.is_some() {
+            branch.xi(&self.hysteron, t0).v
+        } else {
+            1.0
+        };
         branch.extreme_c = t0;
         CoilState {
             temperature_c: t0,
@@ -292,7 +378,8 @@ impl WireModel {
             branch,
             energy_in_j: 0.0,
             energy_convected_j: 0.0,
-            mesh_temperature_c: self.ambient_c + self.mesh.map(|(k, _)| k).unwrap_or(0.0) * (t0 - self.ambient_c),
+            mesh_temperature_c: self.ambient_c
+                + self.mesh.map(|(k, _)| k).unwrap_or(0.0) * (t0 - self.ambient_c),
             peak_temperature_c: t0,
             peak_mesh_temperature_c: self.ambient_c,
             initial_temperature_c: t0,
@@ -302,7 +389,13 @@ impl WireModel {
     }
 
     /// Power-law RHS of the algebraic model: returns (F = dT/dt, J = dF/dT, P, dP/dT).
-    fn rhs_algebraic(&self, branch: &Branch, t: f64, duty: f64, with_jacobian: bool) -> (f64, f64, f64, f64) {
+    fn rhs_algebraic(
+        &self,
+        branch: &Branch,
+        t: f64,
+        duty: f64,
+        with_jacobian: bool,
+    ) -> (f64, f64, f64, f64) {
         let (xi, xi_t, xi_tt) = if self.kinetics.is_some() {
             let x = branch.xi(&self.hysteron, t);
             (x.v, x.d1, x.d2)
@@ -326,7 +419,13 @@ impl WireModel {
     }
 
     /// RHS of the rate model: (dT/dt, dξ/dt), Jacobian, P and dP/dξ.
-    fn rhs_rate(&self, branch: &Branch, t: f64, xi: f64, duty: f64) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
+    fn rhs_rate(
+        &self,
+        branch: &Branch,
+        t: f64,
+        xi: f64,
+        duty: f64,
+    ) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
         let eq = branch.xi(&self.hysteron, t);
         let k = self.rate_per_s;
         let dxi = -k * (xi - eq.v);
@@ -337,28 +436,32 @@ impl WireModel {
         let c = self.heat_capacity_j_k;
         let dt = (p - self.conductance_w_k * (t - self.ambient_c) + self.latent_j * dxi) / c;
         let j = [
-            [(-self.conductance_w_k + self.latent_j * k * eq.d1) / c, (p_xi - self.latent_j * k) / c],
+            [
+                (-self.conductance_w_k + self.latent_j * k * eq.d1) / c,
+                (p_xi - self.latent_j * k) / c,
+            ],
             [k * eq.d1, -k],
         ];
         ([dt, dxi], j, p, p_xi)
     }
 
-    /// Sign-based branch decision at the start of an interval or after a step: reverses the
-    /// branch at the current state when the temperature moves against it (dead band).
-    fn update_branch(&self, s: &mut CoilState, rate_sign: Option<f64>) {
+    /// Branch decision (an event at a step boundary, never inside the derivative): the branch
+    /// follows the sign of the external heat balance `N = P − h·A·(T − T_amb)` (the sign of
+    /// dT/dt in the algebraic model), reversing at the current state only when `N` opposes the
+    /// branch by more than the dead band `h·A·dead_band_k` (a temperature dead band about the
+    /// equilibrium temperature).
+    fn update_branch(&self, s: &mut CoilState, duty: f64) {
         if self.kinetics.is_none() {
             return;
         }
         let t = s.temperature_c;
-        let db = self.dead_band_k;
+        let (p, _) = self.power(duty, self.resistance(s.xi));
+        let n = p - self.conductance_w_k * (t - self.ambient_c);
+        let band = self.conductance_w_k * self.dead_band_k;
         let dir = s.branch.direction;
-        let reverse = match (dir, rate_sign) {
-            // At an interval start: the sign of dT/dt decides (zero keeps the branch).
-            (Direction::Heating, Some(r)) => r < 0.0 && t <= s.branch.extreme_c,
-            (Direction::Cooling, Some(r)) => r > 0.0 && t >= s.branch.extreme_c,
-            // After a step: moved beyond the dead band against the branch.
-            (Direction::Heating, None) => t < s.branch.extreme_c - db,
-            (Direction::Cooling, None) => t > s.branch.extreme_c + db,
+        let reverse = match dir {
+            Direction::Heating => n < -band,
+            Direction::Cooling => n > band,
         };
         if reverse {
             let new_dir = match dir {
@@ -378,11 +481,14 @@ impl WireModel {
         }
     }
 
-    /// dT/dt now (for the interval-start branch decision).
+    /// dT/dt now (for the sub-step count).
     fn rate_now(&self, s: &CoilState, duty: f64) -> f64 {
         match self.kinetics {
             Some(PhaseKinetics::Rate) => self.rhs_rate(&s.branch, s.temperature_c, s.xi, duty).0[0],
-            _ => self.rhs_algebraic(&s.branch, s.temperature_c, duty, false).0,
+            _ => {
+                self.rhs_algebraic(&s.branch, s.temperature_c, duty, false)
+                    .0
+            }
         }
     }
 
@@ -410,7 +516,11 @@ impl WireModel {
                     let start = k * period;
                     let off_edge = start + duty * period;
                     let next = start + period;
-                    let (b, d) = if a < off_edge - 1e-15 { (off_edge.min(t1), 1.0) } else { (next.min(t1), 0.0) };
+                    let (b, d) = if a < off_edge - 1e-15 {
+                        (off_edge.min(t1), 1.0)
+                    } else {
+                        (next.min(t1), 0.0)
+                    };
                     if b <= a {
                         break;
                     }
@@ -440,9 +550,9 @@ impl WireModel {
             return Ok(());
         }
         // Event: branch decision at the switching instant.
+        self.update_branch(s, duty);
         let r0 = self.rate_now(s, duty);
         counters.derivative_evaluations += 1;
-        self.update_branch(s, Some(r0));
         let n = match max_dt_k {
             Some(k) => ((r0.abs() * span / k).ceil() as u64).clamp(1, 1_000_000),
             None => 1,
@@ -450,16 +560,22 @@ impl WireModel {
         let h = span / n as f64;
         for i in 0..n {
             match (method, self.kinetics) {
-                (Method::Exponential, Some(PhaseKinetics::Rate)) => self.step_exp_rate(s, h, duty, counters),
+                (Method::Exponential, Some(PhaseKinetics::Rate)) => {
+                    self.step_exp_rate(s, h, duty, counters)
+                }
                 (Method::Exponential, _) => self.step_exp_algebraic(s, h, duty, counters),
-                (Method::Rk4, Some(PhaseKinetics::Rate)) => self.step_rk4_rate(s, h, duty, counters),
+                (Method::Rk4, Some(PhaseKinetics::Rate)) => {
+                    self.step_rk4_rate(s, h, duty, counters)
+                }
                 (Method::Rk4, _) => self.step_rk4_algebraic(s, h, duty, counters),
             }
             counters.steps += 1;
             if !(s.temperature_c.is_finite() && s.xi.is_finite() && s.energy_in_j.is_finite()) {
-                return Err(NonFinite { time_s: t0 + (i + 1) as f64 * h });
+                return Err(NonFinite {
+                    time_s: t0 + (i + 1) as f64 * h,
+                });
             }
-            self.update_branch(s, None);
+            self.update_branch(s, duty);
             self.step_mesh(s, h);
             s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
         }
@@ -480,7 +596,11 @@ impl WireModel {
         let (f, j, p, p_t) = self.rhs_algebraic(&s.branch, t0, duty, true);
         c.derivative_evaluations += 1;
         c.jacobian_evaluations += 1;
-        let (p1, p2) = phi12(h * j);
+        // The growth part of the Jacobian is capped at h·J ≤ 1/2: exact on the linear thermal
+        // part (J = −h·A/(m·c) < 0) and second order as h → 0, without the exponential
+        // overshoot a long step would take where the latent capacity collapses at the end of
+        // the band (J ≫ 0 there).
+        let (p1, p2) = phi12((h * j).min(0.5));
         let dt = h * p1 * f;
         let int_dev = h * h * p2 * f; // ∫₀ʰ (T(s) − T₀) ds
         s.energy_in_j += h * p + p_t * int_dev;

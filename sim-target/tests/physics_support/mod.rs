@@ -25,14 +25,21 @@ pub struct GaitFigures {
     pub energy_residual: f64,
 }
 
-pub fn gait_figures(scene: &Scene, sched: &GaitSchedule, cycles: usize, measured: usize) -> GaitFigures {
+pub fn gait_figures(
+    scene: &Scene,
+    sched: &GaitSchedule,
+    cycles: usize,
+    measured: usize,
+) -> GaitFigures {
     let mut world = World::new(scene, 7).unwrap();
     let n = world.channels();
     let tendon0 = world.truth().tendon_length_m;
     let warm = cycles - measured;
     let period = sched.period_s;
     // Warm-up.
-    sched.run(&mut world, warm as f64 * period, 0.01, |_| {}).unwrap();
+    sched
+        .run(&mut world, warm as f64 * period, 0.01, |_| {})
+        .unwrap();
     let t_start = world.truth();
     let mut mins = vec![vec![f64::INFINITY; n]; measured];
     let mut maxs = vec![vec![f64::NEG_INFINITY; n]; measured];
@@ -63,7 +70,8 @@ pub fn gait_figures(scene: &Scene, sched: &GaitSchedule, cycles: usize, measured
     let span = t_end.time_s - t_start.time_s;
     let speed = (t_end.body_position_m - t_start.body_position_m) / span;
     let pulses_per_cycle = (sched.segments * sched.wave_length * sched.waves) as f64;
-    let energy_per_pulse = (t_end.energy_j - t_start.energy_j) / (measured as f64 * pulses_per_cycle);
+    let energy_per_pulse =
+        (t_end.energy_j - t_start.energy_j) / (measured as f64 * pulses_per_cycle);
     let b = world.energy_balance();
     GaitFigures {
         delta_m: delta,
