@@ -234,6 +234,13 @@ pub struct PaperArgs {
     /// Calibration iterations.
     #[arg(long, value_name = "N", default_value_t = 20)]
     pub iterations: u32,
+    /// On a board: the coil current at full duty in mA, for Fig. 12's drive levels (the
+    /// emulator knows it from the scene).
+    #[arg(long, value_name = "I")]
+    pub full_scale_ma: Option<f64>,
+    /// On a board: the drive duty of the Fig. 19 calibration (the emulator takes the scene's).
+    #[arg(long, value_name = "D")]
+    pub calibration_duty: Option<f64>,
 }
 
 /// `accuracy` options.

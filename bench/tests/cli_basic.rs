@@ -140,6 +140,7 @@ fn a_port_that_is_not_a_serial_port_is_one_clear_line() {
 
 #[test]
 fn a_silent_serial_port_times_out_with_one_clear_line() {
+    use serialport::SerialPort;
     // a pseudo-terminal nobody answers on: the Hello goes unanswered
     let (_master, slave) = serialport::TTYPort::pair().unwrap();
     let path = slave.name().unwrap();

@@ -19,6 +19,8 @@
 
 use meshworm_protocol::{Duty, FirmwareVersion, Limits};
 
+use crate::heat::HeatLaw;
+
 /// Board configuration (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Config {
@@ -30,6 +32,9 @@ pub struct Config {
     /// Time constant of the I²t heat account's exponential leak, milliseconds (≈ the NiTi
     /// wire's cooling time constant; 1000 ms for the 100 µm wire).
     pub heat_time_constant_ms: u16,
+    /// How the drive level turns into heat ([`HeatLaw::Linear`] for PWM gates on a
+    /// current-regulated supply, the Meshworm board; see [`heat`](crate::heat)).
+    pub heat_law: HeatLaw,
     /// Number of hall-sensor ADC inputs (8 on the ATmega88PA).
     pub adc_channels: u8,
     /// ADC resolution in bits (10 on the ATmega88PA), reported in `HelloReply`.
@@ -82,33 +87,48 @@ pub const FIRMWARE_VERSION: FirmwareVersion = FirmwareVersion {
 };
 
 impl Config {
-    /// Hard caps of the ATmega88PA board: max_on 2000 ms, heat budget 400 ms, cool-down
+    /// Hard caps of the ATmega88PA board: max_on 2000 ms, heat budget 200 ms, cool-down
     /// 65535 ms (a host may lengthen it freely), 3 channels, watchdog 5000 ms, duty 1000 ‰.
+    ///
+    /// The heat-budget cap must itself be safe, because a host may raise the budget to it.
+    /// From the lumped wire model (see [`heat`](crate::heat)): a budget `B` with the wire's
+    /// cooling time constant `τ_w` ≈ 1000 ms bounds the rise to `(B/τ_w) · I²R/(hA)` for any
+    /// request sequence. With the emulator's paper parameters (400 mA, full-drive steady rise
+    /// `I²R/(hA)` ≈ 555 K) 200 ms gives ≈ 0.2 · 555 K ≈ 111 K, ≈ 136 °C at 25 °C ambient —
+    /// under the 150 °C wire limit, and the paper's 200 ms pulses every 2.5 s still run. A
+    /// single full-drive pulse from cold is cut at `τ(1 − e^(−t/τ)) = B`, after ≈ 223 ms.
+    /// A different wire, current or supply needs its own figure.
+    ///
+    /// `max_on_ms` 2000 ms is not a heat limit (the account is): it lets a low-duty closed
+    /// loop run for seconds — a 200 ‰ drive's account never passes 200 ms.
     pub const ATMEGA88PA_CAPS: Limits = Limits {
         max_on_ms: 2000,
-        heat_budget_ms: 400,
+        heat_budget_ms: 200,
         min_cooldown_ms: u16::MAX,
         max_channels_on: 3,
         watchdog_ms: 5000,
         max_duty: Duty::FULL,
     };
 
-    /// Boot-time limits of the ATmega88PA board: max_on 2000 ms, heat budget 350 ms,
-    /// cool-down 100 ms, 3 channels, watchdog 1000 ms, duty 1000 ‰.
+    /// Boot-time limits of the ATmega88PA board: max_on 2000 ms, heat budget 200 ms (its cap,
+    /// see [`Config::ATMEGA88PA_CAPS`]), cool-down 100 ms, 3 channels, watchdog 1000 ms,
+    /// duty 1000 ‰.
     pub const ATMEGA88PA_LIMITS: Limits = Limits {
         max_on_ms: 2000,
-        heat_budget_ms: 350,
+        heat_budget_ms: 200,
         min_cooldown_ms: 100,
         max_channels_on: 3,
         watchdog_ms: 1000,
         max_duty: Duty::FULL,
     };
 
-    /// The 8-channel ATmega88PA board (8 MOSFET channels, 8 10-bit hall inputs).
+    /// The 8-channel ATmega88PA board (8 MOSFET channels, 8 10-bit hall inputs, PWM gates on
+    /// a current-regulated 400 mA supply: [`HeatLaw::Linear`], τ = 1000 ms).
     pub const ATMEGA88PA: Config = Config {
         caps: Config::ATMEGA88PA_CAPS,
         limits: Config::ATMEGA88PA_LIMITS,
         heat_time_constant_ms: 1000,
+        heat_law: HeatLaw::Linear,
         adc_channels: 8,
         adc_bits: 10,
         firmware_version: FIRMWARE_VERSION,
@@ -162,6 +182,21 @@ impl Config {
     #[must_use]
     pub const fn with_heat_time_constant_ms(mut self, ms: u16) -> Config {
         self.heat_time_constant_ms = ms;
+        self
+    }
+
+    /// This config with another heat law (e.g. [`HeatLaw::Square`] for a board whose drive
+    /// sets a current proportional to the level instead of switching a regulated one).
+    ///
+    /// ```
+    /// use meshworm_firmware::{heat::HeatLaw, Config};
+    /// let dac_board = Config::ATMEGA88PA.with_heat_law(HeatLaw::Square);
+    /// assert_eq!(dac_board.heat_law, HeatLaw::Square);
+    /// assert_eq!(Config::ATMEGA88PA.heat_law, HeatLaw::Linear);
+    /// ```
+    #[must_use]
+    pub const fn with_heat_law(mut self, heat_law: HeatLaw) -> Config {
+        self.heat_law = heat_law;
         self
     }
 

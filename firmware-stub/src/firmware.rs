@@ -12,7 +12,7 @@ use meshworm_protocol::{
 use crate::config::{Config, clamp, within};
 use crate::gait;
 use crate::hal::{HallAdc, gate_duty};
-use crate::heat::{HEAT_ONE_MS, heat_after, ms_until_budget};
+use crate::heat::{HEAT_ONE_MS, HeatLaw, heat_after, ms_until_budget};
 use crate::time::Millis;
 use crate::tx::TxQueue;
 
@@ -28,6 +28,39 @@ const SETTLED_MS: u32 = 1 << 30;
 
 /// Edge time given to a channel that has never been on: long enough ago for any cool-down.
 const NEVER_ON_MS: u32 = 1 << 17;
+
+/// The heat account's parameters (from [`Config`]).
+#[derive(Debug, Clone, Copy)]
+struct HeatModel {
+    tau_ms: u16,
+    law: HeatLaw,
+}
+
+impl HeatModel {
+    const fn of(config: &Config) -> HeatModel {
+        HeatModel {
+            tau_ms: config.heat_time_constant_ms,
+            law: config.heat_law,
+        }
+    }
+
+    /// The account `k` ms after `h0` with the gate applying `duty_permille` throughout.
+    const fn after(self, h0: u32, duty_permille: u16, k: u32) -> u32 {
+        heat_after(h0, self.law.rate_permille(duty_permille), k, self.tau_ms)
+    }
+
+    /// How long the gate may apply `duty_permille` from `h0` (up to `k_max`) before the
+    /// account would pass `budget` (see [`ms_until_budget`]).
+    const fn ms_until(self, h0: u32, duty_permille: u16, budget: u32, k_max: u32) -> Option<u32> {
+        ms_until_budget(
+            h0,
+            self.law.rate_permille(duty_permille),
+            budget,
+            k_max,
+            self.tau_ms,
+        )
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Owner {
@@ -104,13 +137,13 @@ impl Channel {
     }
 
     /// The heat account at `now` (closed form from the last edge).
-    const fn heat_at(&self, now: Millis, tau_ms: u16) -> u32 {
-        heat_after(self.heat, self.duty(), now.since(self.edge), tau_ms)
+    const fn heat_at(&self, now: Millis, model: HeatModel) -> u32 {
+        model.after(self.heat, self.duty(), now.since(self.edge))
     }
 
     /// Switching edge to off at `now`.
-    fn set_off(&mut self, now: Millis, tau_ms: u16) {
-        self.heat = self.heat_at(now, tau_ms);
+    fn set_off(&mut self, now: Millis, model: HeatModel) {
+        self.heat = self.heat_at(now, model);
         self.edge = now;
         self.on_ms = 0;
         self.bits = 0;
@@ -120,13 +153,13 @@ impl Channel {
     fn set_on(
         &mut self,
         now: Millis,
-        tau_ms: u16,
+        model: HeatModel,
         permille: u16,
         on_ms: u32,
         end: EndReason,
         owner: Owner,
     ) {
-        self.heat = self.heat_at(now, tau_ms);
+        self.heat = self.heat_at(now, model);
         self.edge = now;
         self.set_end(on_ms, end);
         let owner = match owner {
@@ -605,11 +638,11 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     /// (see [`heat`](crate::heat)); `None` for no such channel.
     #[must_use]
     pub fn heat_account_ms(&self, channel: u8, now: Millis) -> Option<f32> {
-        let tau = self.state.config.heat_time_constant_ms;
+        let model = HeatModel::of(&self.state.config);
         self.state
             .channels
             .get(usize::from(channel))
-            .map(|c| c.heat_at(now, tau) as f32 / HEAT_ONE_MS as f32)
+            .map(|c| c.heat_at(now, model) as f32 / HEAT_ONE_MS as f32)
     }
 
     /// The running gait's phase, if a gait is running.
@@ -689,14 +722,14 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
 
     /// Switches a channel off (accounting its heat); on a gate error every channel goes off.
     fn switch_off(&mut self, index: usize, now: Millis) -> Result<(), Fault> {
-        let tau = self.state.config.heat_time_constant_ms;
+        let model = HeatModel::of(&self.state.config);
         let Some(channel) = self.state.channels.get_mut(index) else {
             return Ok(());
         };
         if !channel.is_on() {
             return Ok(());
         }
-        channel.set_off(now, tau);
+        channel.set_off(now, model);
         if self.write_gate(index, 0).is_err() {
             self.hardware_fault(now);
             return Err(Fault);
@@ -724,10 +757,10 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         if self.channels_on() >= usize::from(s.limits.max_channels_on) {
             return Err(Refusal::ChannelBudget);
         }
-        let tau = s.config.heat_time_constant_ms;
+        let model = HeatModel::of(&s.config);
         let budget = u32::from(s.limits.heat_budget_ms).saturating_mul(HEAT_ONE_MS);
         let effective = self.effective_permille(index, permille);
-        match ms_until_budget(channel.heat_at(now, tau), effective, budget, duration, tau) {
+        match model.ms_until(channel.heat_at(now, model), effective, budget, duration) {
             Some(0) | None => Err(Refusal::Heat),
             Some(ms) => Ok(ms),
         }
@@ -743,12 +776,12 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         owner: Owner,
         now: Millis,
     ) -> Result<(), Fault> {
-        let tau = self.state.config.heat_time_constant_ms;
+        let model = HeatModel::of(&self.state.config);
         let effective = self.effective_permille(index, permille);
         let Some(channel) = self.state.channels.get_mut(index) else {
             return Err(Fault);
         };
-        channel.set_on(now, tau, effective, on_ms, end_reason, owner);
+        channel.set_on(now, model, effective, on_ms, end_reason, owner);
         self.state.counters.pulses = self.state.counters.pulses.wrapping_add(1);
         if self.write_gate(index, permille).is_err() {
             self.hardware_fault(now);
@@ -761,12 +794,12 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     /// Returns whether any gate reported an error.
     /// With `every_gate`, gates believed off are written too (after a hardware fault).
     fn force_all_off(&mut self, now: Millis, every_gate: bool) -> bool {
-        let tau = self.state.config.heat_time_constant_ms;
+        let model = HeatModel::of(&self.state.config);
         let mut error = false;
         for (channel, gate) in self.state.channels.iter_mut().zip(self.gates.iter_mut()) {
             let was_on = channel.is_on();
             if was_on {
-                channel.set_off(now, tau);
+                channel.set_off(now, model);
             }
             if was_on || every_gate {
                 error |= gate.set_duty_cycle(0).is_err();
@@ -1001,7 +1034,10 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     }
 
     /// Pulses every segment contracted in `slot`; a segment that may not start is skipped and
-    /// reported as a trip, the rest of the gait goes on.
+    /// reported as a trip, the rest of the gait goes on. A pulse that would take its heat
+    /// account past the budget is clipped to end exactly when the account reaches it (the cut
+    /// is reported as `SafetyTrip{HeatBudget}` at that tick); it is skipped, with the same trip
+    /// at once, if less than [`gait::MIN_CLIPPED_PULSE_MS`] of headroom is left.
     fn start_slot(&mut self, run: &GaitRun, slot: u8, now: Millis) -> Result<(), Fault> {
         let gait = run.gait;
         let permille = gait
@@ -1020,6 +1056,10 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
             match self.admit(index, permille, on_ms, now) {
                 Ok(ms) if ms >= on_ms => {
                     self.switch_on(index, permille, on_ms, EndReason::Normal, Owner::Gait, now)?
+                }
+                Ok(ms) if ms >= gait::MIN_CLIPPED_PULSE_MS => {
+                    // clipped: `pulse_ends` cuts it at `ms` with a HeatBudget trip
+                    self.switch_on(index, permille, ms, EndReason::Heat, Owner::Gait, now)?
                 }
                 Ok(_) => self.trip(segment, TripReason::HeatBudget, now),
                 Err(refusal) => self.trip(segment, refusal.trip(), now),
@@ -1444,12 +1484,13 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         self.state.limits = *limits;
         // a lower heat budget shortens running pulses (they are then cut with a HeatBudget
         // trip); a lower max_on cuts them at the new max_on (MaxOnTime trip, in `pulse_ends`)
-        let tau = self.state.config.heat_time_constant_ms;
+        let model = HeatModel::of(&self.state.config);
         let budget = u32::from(limits.heat_budget_ms).saturating_mul(HEAT_ONE_MS);
         for channel in self.state.channels.iter_mut().filter(|c| c.is_on()) {
             let planned = u32::from(channel.on_ms);
-            let allowed =
-                ms_until_budget(channel.heat, channel.duty(), budget, planned, tau).unwrap_or(0);
+            let allowed = model
+                .ms_until(channel.heat, channel.duty(), budget, planned)
+                .unwrap_or(0);
             if allowed < planned {
                 channel.set_end(allowed, EndReason::Heat);
             }

@@ -160,7 +160,7 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
         channel: 0,
         target_fraction: 0.9,
         record_ms: 4000,
-        full_scale_ma: None,
+        full_scale_ma: args.full_scale_ma,
     };
     // Fig. 12 and Fig. 19 run on a single segment: the segment-bench scene, unless --sim chose
     // a scene (then everything runs on it).
@@ -175,7 +175,7 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
         channel: 0,
         start_ms: None,
         iterations: args.iterations,
-        duty: None,
+        duty: args.calibration_duty,
         t_max_ms: None,
     };
     if global.port.is_some() {

@@ -450,6 +450,11 @@ impl World {
             let mut t1 = t0 + self.max_step;
             if t1 >= until || until - t1 < 1e-12 * until.max(1.0) {
                 t1 = until;
+            } else if self.method == Method::Exponential
+                && self.coils.iter().enumerate().all(|(i, c)| wire.is_quiet(c, until - t0, gates[i]))
+            {
+                // Nothing can transform before `until`: the exact linear step covers it all.
+                t1 = until;
             }
             for (i, coil) in self.coils.iter_mut().enumerate() {
                 let duty = gates[i];

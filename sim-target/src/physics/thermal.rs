@@ -481,6 +481,54 @@ impl WireModel {
         }
     }
 
+    /// Exact linear prediction `(T(h), ∫₀ʰ (T − T_amb) dt, P)` with ξ frozen at its value now.
+    fn linear_solution(&self, s: &CoilState, h: f64, duty: f64) -> (f64, f64, f64) {
+        let (p, _) = self.power(duty, self.resistance(s.xi));
+        let lambda = self.conductance_w_k / self.heat_capacity_j_k;
+        let t_eq = self.ambient_c + p / self.conductance_w_k;
+        let decay = (-lambda * h).exp();
+        let t1 = t_eq + (s.temperature_c - t_eq) * decay;
+        let excess = (t_eq - self.ambient_c) * h + (s.temperature_c - t_eq) * (-(-lambda * h).exp_m1()) / lambda;
+        (t1, excess, p)
+    }
+
+    /// True if ξ cannot change over `h` (thermal-only; or algebraic cosine branch whose active
+    /// band the exact linear trajectory does not touch); then takes the exact step and returns
+    /// true. The linear solution is exact there, for any `h`.
+    pub fn is_quiet(&self, s: &CoilState, h: f64, duty: f64) -> bool {
+        match self.kinetics {
+            None => true,
+            Some(PhaseKinetics::Rate) => false,
+            Some(PhaseKinetics::Algebraic) => {
+                if self.hysteron.shape != HysteronShape::Cosine {
+                    return false;
+                }
+                let b = &s.branch;
+                let (lo, hi, frozen) = match b.direction {
+                    Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f, s.xi <= 0.0),
+                    Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s, s.xi >= 1.0),
+                };
+                if frozen || b.norm < NORM_FLOOR {
+                    return true;
+                }
+                let (t1, _, _) = self.linear_solution(s, h, duty);
+                let (a, c) = (s.temperature_c.min(t1), s.temperature_c.max(t1));
+                c <= lo || a >= hi
+            }
+        }
+    }
+
+    fn step_quiet(&self, s: &mut CoilState, h: f64, duty: f64) -> bool {
+        if !self.is_quiet(s, h, duty) {
+            return false;
+        }
+        let (t1, excess, p) = self.linear_solution(s, h, duty);
+        s.energy_in_j += p * h;
+        s.energy_convected_j += self.conductance_w_k * excess;
+        s.temperature_c = t1;
+        true
+    }
+
     /// dT/dt now (for the sub-step count).
     fn rate_now(&self, s: &CoilState, duty: f64) -> f64 {
         match self.kinetics {
@@ -551,6 +599,13 @@ impl WireModel {
         }
         // Event: branch decision at the switching instant.
         self.update_branch(s, duty);
+        if method == Method::Exponential && self.step_quiet(s, span, duty) {
+            counters.steps += 1;
+            counters.derivative_evaluations += 1;
+            self.step_mesh(s, span);
+            s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
+            return Ok(());
+        }
         let r0 = self.rate_now(s, duty);
         counters.derivative_evaluations += 1;
         let n = match max_dt_k {
