@@ -8,13 +8,69 @@
 use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
-use meshworm_driver::{Meshworm, SerialTransport, SimTransport, Transport};
+use meshworm_driver::{Event, Meshworm, SerialTransport, SimTransport, Transport};
 use meshworm_protocol::BoardInfo;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{SharedSim, Sim, shared};
 
 use crate::cli::GlobalArgs;
+
+/// The board's events, summarised one line per kind: "safety trip HeatBudget × 12 on
+/// channels 0, 1, 4". Gait completions are left out (they are expected).
+pub fn summarize_events(events: &[Event]) -> Vec<String> {
+    let mut groups: Vec<(String, usize, Vec<u8>)> = Vec::new();
+    for event in events {
+        let (key, channel) = match event {
+            Event::SafetyTrip(trip) => {
+                (format!("safety trip {:?}", trip.reason), Some(trip.channel))
+            }
+            Event::WatchdogTripped(_) => ("link watchdog tripped".to_string(), None),
+            Event::ClosedLoopDone(done) => (
+                format!("closed loop done (reached: {})", done.reached),
+                Some(done.channel),
+            ),
+            Event::Booted(boot) => (format!("board reset ({:?})", boot.cause), None),
+            Event::GaitDone(_) => continue,
+        };
+        let slot = match groups.iter().position(|g| g.0 == key) {
+            Some(i) => i,
+            None => {
+                groups.push((key, 0, Vec::new()));
+                groups.len() - 1
+            }
+        };
+        let group = &mut groups[slot];
+        group.1 += 1;
+        if let Some(c) = channel
+            && !group.2.contains(&c)
+        {
+            group.2.push(c);
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(key, n, mut channels)| {
+            channels.sort_unstable();
+            let on = if channels.is_empty() {
+                String::new()
+            } else {
+                let list: Vec<String> = channels
+                    .iter()
+                    .map(|c| {
+                        if *c == u8::MAX {
+                            "all".to_string()
+                        } else {
+                            c.to_string()
+                        }
+                    })
+                    .collect();
+                format!(" on channel(s) {}", list.join(", "))
+            };
+            format!("{key} × {n}{on}")
+        })
+        .collect()
+}
 
 /// The driver client over any transport.
 pub type Board = Meshworm<Box<dyn Transport>>;
@@ -184,5 +240,34 @@ impl Target {
             self.board.sleep((end - now).min(slice))?;
             tick(self)?;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use meshworm_protocol::{GaitDone, SafetyTrip, TripReason};
+
+    use super::*;
+
+    #[test]
+    fn events_are_grouped_by_kind() {
+        let trip = |channel| {
+            Event::SafetyTrip(SafetyTrip {
+                channel,
+                reason: TripReason::HeatBudget,
+                timestamp_ms: 0,
+            })
+        };
+        let events = [
+            trip(4),
+            trip(0),
+            trip(4),
+            Event::GaitDone(GaitDone { cycles: 3 }),
+        ];
+        assert_eq!(
+            summarize_events(&events),
+            ["safety trip HeatBudget × 3 on channel(s) 0, 4"]
+        );
+        assert!(summarize_events(&[]).is_empty());
     }
 }

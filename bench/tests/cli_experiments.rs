@@ -191,8 +191,15 @@ fn sweep_compares_drive_levels() {
     assert_eq!(v["points"].as_array().unwrap().len(), 4, "{v}");
     assert_eq!(v["levels"].as_array().unwrap().len(), 2, "{v}");
     for p in v["points"].as_array().unwrap() {
-        assert!(p["energy_total_j"].as_f64().unwrap() > 0.0, "{p}");
+        // 400 mA for 300 ms is past the board's I²t budget: refused, nothing done
+        if p["current_ma"] == 400.0 && p["pulse_ms"] == 300 {
+            assert!(p["refused"].as_str().unwrap().contains("refused"), "{p}");
+        } else {
+            assert!(p["refused"].is_null(), "{p}");
+            assert!(p["energy_total_j"].as_f64().unwrap() > 0.0, "{p}");
+        }
     }
+    assert_eq!(v["high_current_faster"], true, "{v}");
     assert!(files_with(dir.path(), ".png").contains(&"fig12_radius_vs_time.png".to_string()));
     assert!(files_with(dir.path(), ".csv").contains(&"sweep_summary.csv".to_string()));
 }
@@ -240,13 +247,29 @@ fn accuracy_reports_rows_and_writes_the_work_precision_plot() {
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2 * 2 * 4, "2 scenes × 2 methods × 4 steps: {v}");
     for r in rows {
-        for key in ["scene", "method", "step_s", "final_error", "l2_error", "linf_error", "wall_time_s", "steps", "derivative_evaluations"] {
+        for key in [
+            "scene",
+            "method",
+            "step_s",
+            "final_error",
+            "l2_error",
+            "linf_error",
+            "wall_time_s",
+            "steps",
+            "derivative_evaluations",
+        ] {
             assert!(r.get(key).is_some(), "row lacks {key}: {r}");
         }
     }
     // the thermal-only scene is measured against its exact solution
-    let thermal: Vec<_> = rows.iter().filter(|r| r["scene"] == "thermal-only").collect();
-    assert!(thermal.iter().all(|r| r["reference"] == "exact"), "{thermal:?}");
+    let thermal: Vec<_> = rows
+        .iter()
+        .filter(|r| r["scene"] == "thermal-only")
+        .collect();
+    assert!(
+        thermal.iter().all(|r| r["reference"] == "exact"),
+        "{thermal:?}"
+    );
     assert!(files_with(dir.path(), ".png").contains(&"work_precision.png".to_string()));
     assert!(files_with(dir.path(), ".svg").contains(&"work_precision.svg".to_string()));
     assert!(files_with(dir.path(), ".csv").contains(&"accuracy.csv".to_string()));
@@ -267,7 +290,22 @@ fn accuracy_bad_input() {
 fn a_scene_file_overriding_the_paper_scene_runs() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("warm.toml");
-    std::fs::write(&scene, "base = \"paper\"\nname = \"warm\"\n[environment]\nambient_c = 35.0\n").unwrap();
-    let v = json(dir.path(), &["--sim", scene.to_str().unwrap(), "pulse", "--ms", "200", "--record-ms", "800"]);
+    std::fs::write(
+        &scene,
+        "base = \"paper\"\nname = \"warm\"\n[environment]\nambient_c = 35.0\n",
+    )
+    .unwrap();
+    let v = json(
+        dir.path(),
+        &[
+            "--sim",
+            scene.to_str().unwrap(),
+            "pulse",
+            "--ms",
+            "200",
+            "--record-ms",
+            "800",
+        ],
+    );
     assert!(num(&v, "contraction_peak_mm") > 0.0, "{v}");
 }

@@ -64,3 +64,25 @@ fn paper_json_has_the_keys_and_the_paper_ranges() {
     }
     assert!(files_with(dir.path(), ".csv").contains(&"paper_table.csv".to_string()));
 }
+
+#[test]
+fn paper_is_deterministic_for_a_seed() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let args = ["--seed", "7", "paper", "--cycles", "4", "--iterations", "3"];
+    let first = json(a.path(), &args);
+    let second = json(b.path(), &args);
+    for key in [
+        "delta_mm",
+        "speed_measured_mm_s",
+        "speed_long_wave_mm_s",
+        "energy_per_pulse_j",
+        "tau_opt_ms",
+    ] {
+        assert_eq!(
+            first[key], second[key],
+            "`{key}` differs between two runs with one seed"
+        );
+    }
+    assert_eq!(first["cycles"], 4);
+}

@@ -78,8 +78,14 @@ fn main() -> common::anyhow_like::Result<()> {
         );
     }
     println!(
-        "optimum tau = {:.0} ms (converged: {}, {} trials); the paper reports ~{PAPER_TAU_MS:.0} ms",
-        result.optimum_ms, result.converged, result.trials
+        "optimum tau = {:.0} ms (converged: {}, at the admissible bound: {}, ceiling {:.0} ms, {} trials, {} refused); \
+         the paper reports ~{PAPER_TAU_MS:.0} ms",
+        result.optimum_ms,
+        result.converged,
+        result.at_bound,
+        result.ceiling_ms,
+        result.trials,
+        result.refused
     );
     Ok(())
 }

@@ -22,6 +22,12 @@
 //! (the optimum was stepped over); the run has converged when the step falls below the
 //! tolerance.
 //!
+//! The board's interlocks bound the admissible `τ`: the firmware refuses (`LimitExceeded`) a
+//! pulse its heat budget would not admit from a cool channel. The run treats a refusal as a
+//! constraint — it lowers its ceiling below the refused `τ` and redoes the iteration — so it
+//! needs no knowledge of the board's heat law; an optimum pressed against the ceiling is
+//! reported with [`Calibration::at_bound`].
+//!
 //! ```
 //! use meshworm_driver::calibrate::deflection;
 //! // at rest the deflection is zero; a larger hall voltage (magnet closer) gives δ > 0
@@ -31,7 +37,7 @@
 
 use std::time::Duration;
 
-use meshworm_protocol::{ClosedLoopPulse, Duty, SensorWindow, Subscription};
+use meshworm_protocol::{ClosedLoopPulse, Duty, ErrorCode, SensorWindow, Subscription};
 
 use crate::client::Meshworm;
 use crate::error::Error;
@@ -130,13 +136,25 @@ pub struct Calibration {
     pub optimum_ms: f64,
     /// `f_obj` at the optimum (last evaluated).
     pub f_obj: f64,
-    /// Whether the step fell below the tolerance (else the iteration cap ended it).
+    /// Whether the step fell below the tolerance, or the optimum sits at a bound (else the
+    /// iteration cap ended it).
     pub converged: bool,
+    /// Whether the optimum is at the edge of the admissible range (the objective still rose
+    /// towards it).
+    pub at_bound: bool,
+    /// Longest pulse the run found admissible (t_max, the board's max on-time, or the
+    /// ceiling learnt from `LimitExceeded` refusals of the heat budget), milliseconds.
+    pub ceiling_ms: f64,
     /// Every iteration, in order.
     pub path: Vec<Iteration>,
     /// Pulses applied in total.
     pub trials: u32,
+    /// Trial pulses the board refused (`LimitExceeded`), each lowering the ceiling.
+    pub refused: u32,
 }
+
+/// Most `LimitExceeded` refusals a run tolerates while it learns the admissible ceiling.
+const MAX_REFUSALS: u32 = 40;
 
 /// Why a calibration failed.
 #[derive(Debug, thiserror::Error)]
@@ -147,6 +165,15 @@ pub enum CalibrationError {
     /// The spec is unusable.
     #[error("bad calibration spec: {0}")]
     Spec(String),
+    /// A board call failed during the trial at `tau_ms`.
+    #[error("trial at {tau_ms} ms: {source}")]
+    Trial {
+        /// The trial's τ.
+        tau_ms: f64,
+        /// What failed.
+        #[source]
+        source: Error,
+    },
     /// A trial saw no hall reading at all (telemetry lost or sensor dead).
     #[error("no hall reading during the trial at {tau_ms} ms")]
     NoReading {
@@ -173,6 +200,7 @@ struct Runner<'a, T: Transport> {
     spec: &'a CalibrationSpec,
     full_scale: u16,
     trials: u32,
+    refusals: u32,
 }
 
 impl<T: Transport> Runner<'_, T> {
@@ -263,9 +291,20 @@ impl<T: Transport> Runner<'_, T> {
         Ok(peak)
     }
 
-    fn f(&mut self, tau: Duration) -> Result<(f64, f64), CalibrationError> {
-        let delta = self.trial(tau)?;
-        Ok((delta, objective(tau, self.spec.t_max, delta)))
+    /// `(δ, f_obj)` at `tau`, or `None` if the board refused the pulse with `LimitExceeded`
+    /// (its heat budget or max on-time does not admit it).
+    fn f(&mut self, tau: Duration) -> Result<Option<(f64, f64)>, CalibrationError> {
+        let tau_ms = tau.as_secs_f64() * 1e3;
+        match self.trial(tau) {
+            Ok(delta) => Ok(Some((delta, objective(tau, self.spec.t_max, delta)))),
+            Err(CalibrationError::Board(Error::Refused(ErrorCode::LimitExceeded))) => {
+                self.trials = self.trials.saturating_sub(1);
+                self.refusals += 1;
+                Ok(None)
+            }
+            Err(CalibrationError::Board(source)) => Err(CalibrationError::Trial { tau_ms, source }),
+            Err(other) => Err(other),
+        }
     }
 }
 
@@ -309,7 +348,7 @@ fn run<T: Transport>(
     }
     let h = spec.gradient_step.as_secs_f64() * 1e3;
     let lowest = h + 1.0;
-    let highest = (spec.t_max.as_secs_f64() * 1e3).min(f64::from(limits.max_on_ms)) - h - 1.0;
+    let mut highest = (spec.t_max.as_secs_f64() * 1e3).min(f64::from(limits.max_on_ms)) - h - 1.0;
     if highest <= lowest {
         return Err(CalibrationError::Spec(format!(
             "no room for τ ± h in (0, min(t_max, max_on = {} ms))",
@@ -323,6 +362,7 @@ fn run<T: Transport>(
         spec,
         full_scale,
         trials: 0,
+        refusals: 0,
     };
     let ms = |x: f64| Duration::from_secs_f64(x.round().max(1.0) / 1e3);
 
@@ -330,12 +370,39 @@ fn run<T: Transport>(
     let mut step = spec.step.as_secs_f64() * 1e3;
     let tolerance = spec.tolerance.as_secs_f64() * 1e3;
     let mut path = Vec::new();
+    let margin = (h / 4.0).max(5.0);
     let mut last_sign = 0.0;
     let mut converged = false;
-    for _ in 0..spec.max_iterations.max(1) {
-        let (delta, f_obj) = runner.f(ms(tau))?;
-        let (_, f_plus) = runner.f(ms(tau + h))?;
-        let (_, f_minus) = runner.f(ms(tau - h))?;
+    let mut at_bound = false;
+    let mut iterations = 0;
+    while iterations < spec.max_iterations.max(1) {
+        // Three trials; a refused one lowers the ceiling of admissible τ and the iteration is
+        // redone (longer pulses need more heat budget, so admissibility is monotone in τ).
+        let trials = [tau, tau + h, tau - h];
+        let mut values = [(0.0, 0.0); 3];
+        let mut refused = None;
+        for (slot, &t) in values.iter_mut().zip(&trials) {
+            match runner.f(ms(t))? {
+                Some(value) => *slot = value,
+                None => {
+                    refused = Some(t);
+                    break;
+                }
+            }
+        }
+        if let Some(t) = refused {
+            highest = highest.min(t - h - margin);
+            if highest <= lowest || runner.refusals > MAX_REFUSALS {
+                return Err(CalibrationError::Spec(format!(
+                    "the board refuses pulses of {t:.0} ms at {} (heat budget {} ms): no room for τ ± h",
+                    spec.duty, limits.heat_budget_ms
+                )));
+            }
+            tau = tau.min(highest);
+            continue;
+        }
+        iterations += 1;
+        let [(delta, f_obj), (_, f_plus), (_, f_minus)] = values;
         let gradient = (f_plus - f_minus) / (2.0 * h);
         let sign = if gradient > 0.0 {
             1.0
@@ -359,7 +426,9 @@ fn run<T: Transport>(
             gradient,
             step_ms,
         });
-        if step < tolerance || sign == 0.0 {
+        // at a bound with the gradient pointing out of the admissible range: constrained optimum
+        at_bound = sign != 0.0 && step_ms.abs() < 0.5;
+        if step < tolerance || sign == 0.0 || at_bound {
             converged = true;
             break;
         }
@@ -370,7 +439,10 @@ fn run<T: Transport>(
         optimum_ms: last.map_or(tau, |it| it.tau_ms + it.step_ms),
         f_obj: last.map_or(0.0, |it| it.f_obj),
         converged,
+        at_bound,
+        ceiling_ms: highest + h,
         path,
         trials: runner.trials,
+        refused: runner.refusals,
     })
 }

@@ -33,7 +33,8 @@ pub enum SimSetupError {
 /// let board = Meshworm::builder().transport(transport).open()?;
 /// board.sleep(Duration::from_secs(2))?; // two virtual seconds, watchdog fed
 /// assert!(board.now() >= Duration::from_secs(2));
-/// assert_eq!(meshworm_sim::link::lock_sim(&sim).now(), board.now());
+/// let board_time = board.now(); // (don't call the client while holding the sim's lock)
+/// assert_eq!(meshworm_sim::link::lock_sim(&sim).now(), board_time);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug, Clone)]

@@ -40,10 +40,14 @@ fn calibration_converges_on_the_paper_scene() {
         );
     }
     println!(
-        "optimum tau = {:.0} ms (paper: ~{PAPER_TAU_MS:.0} ms), converged {}, {} trials, {:?} virtual",
+        "optimum tau = {:.0} ms (paper: ~{PAPER_TAU_MS:.0} ms), converged {}, at bound {}, ceiling {:.0} ms, \
+         {} trials ({} refused), {:?} virtual",
         result.optimum_ms,
         result.converged,
+        result.at_bound,
+        result.ceiling_ms,
         result.trials,
+        result.refused,
         board.now()
     );
     assert!(result.converged, "seed {seed}: {result:?}");

@@ -69,7 +69,7 @@
 //!   [`Firmware::next_deadline`] and [`Firmware::receive`] whenever bytes arrive. Every
 //!   switching edge lands on the call at (or after) its tick, and polling only at deadlines
 //!   gives exactly the same edges and frames as polling every millisecond (a property test
-//!   checks this). The I²t heat accounts are evaluated in closed form ([`heat`]), so idle
+//!   checks this). The heat accounts are evaluated in closed form ([`heat`]), so idle
 //!   stretches cost nothing.
 //! * Longer worms: `N` up to 256, and a [`Config`] built with
 //!   [`Config::with_adc_channels`] / [`Config::with_max_channels_on`] for a bigger supply.
@@ -81,12 +81,18 @@
 //! * **max on-time** — a longer `Pulse`/`ClosedLoopPulse`/gait pulse is refused
 //!   (`Nack(LimitExceeded)`); a channel still on at `max_on_ms` (possible only if the host
 //!   lowered the limit mid-pulse) is cut with `SafetyTrip{MaxOnTime}`.
-//! * **I²t heat account** per channel ([`heat`]): a `Pulse` whose full duration would take
-//!   the account past `heat_budget_ms` is refused (`LimitExceeded`); a closed loop may start
-//!   if there is headroom and is cut when the account would pass the budget
+//! * **heat account** per channel ([`heat`]): integrates the duty the gate really applies
+//!   (linear in duty: PWM of a current-regulated supply puts `duty · I²R` into the coil; a
+//!   board with a current-level drive sets [`heat::HeatLaw::Square`]) and leaks with the heat
+//!   time constant. A `Pulse` whose full duration would take the account past
+//!   `heat_budget_ms` is refused (`LimitExceeded`), never shortened; a closed loop may start
+//!   if there is headroom and is cut at the tick the account reaches the budget
 //!   (`SafetyTrip{HeatBudget}`, `ClosedLoopDone{reached: false}`); a gait pulse that would pass
-//!   it is **skipped** and reported (`SafetyTrip{HeatBudget}`) while the gait goes on; lowering
-//!   the budget mid-pulse cuts at the new budget. The account never exceeds the budget.
+//!   it is **clipped** to end at that tick (`SafetyTrip{HeatBudget}` at the cut), or skipped
+//!   with the same trip if less than [`gait::MIN_CLIPPED_PULSE_MS`] of headroom is left, while
+//!   the gait goes on; lowering the budget mid-pulse cuts at the new budget. The account never
+//!   exceeds the budget, which bounds the wire's temperature rise to `(B/τ)·I²R/(hA)` for any
+//!   request sequence (derivation in [`heat`] and [`Config::ATMEGA88PA_CAPS`]).
 //! * **cool-down** `min_cooldown_ms` from a channel's last switch-off (`Nack(CoolingDown)`;
 //!   skipped gait pulse: `SafetyTrip{Cooldown}`). A gait whose own schedule would break it is
 //!   refused at `StartGait`.

@@ -83,15 +83,15 @@ fn deflection_counts_in_either_direction() {
 #[test]
 fn time_cap_ends_it_when_the_target_is_never_reached() {
     let mut bench = board();
-    bench.request(10, &closed_loop(1, 50, 300, 1000));
+    bench.request(10, &closed_loop(1, 50, 200, 1000));
     bench.run_every_ms(11, 400);
-    assert_eq!(bench.edges(1), vec![(10, true), (310, false)]);
+    assert_eq!(bench.edges(1), vec![(10, true), (210, false)]);
     assert_eq!(
         done_events(&bench),
         vec![ClosedLoopDone {
             channel: 1,
             reached: false,
-            on_ms: 300,
+            on_ms: 200,
             start_counts: 500,
             end_counts: 500
         }]
@@ -109,15 +109,48 @@ fn heat_budget_cuts_a_long_closed_loop_with_a_trip() {
     let mut bench = board();
     bench.request(0, &closed_loop(1, 50, 2000, 1000));
     bench.run_every_ms(1, 999);
-    // full duty from cold: the account reaches 350 ms-equivalent after 430 ms
-    assert_eq!(bench.edges(1), vec![(0, true), (430, false)]);
-    assert_eq!(done_events(&bench)[0].on_ms, 430);
+    // full duty from cold: the account reaches 200 ms-equivalent after 223 ms
+    // (1000·(1 − 0.999ᵏ) ≤ 200 ⇔ k ≤ 223)
+    assert_eq!(bench.edges(1), vec![(0, true), (223, false)]);
+    assert_eq!(done_events(&bench)[0].on_ms, 223);
     assert!(!done_events(&bench)[0].reached);
     assert!(bench.events().contains(&Uplink::SafetyTrip(SafetyTrip {
         channel: 1,
         reason: TripReason::HeatBudget,
-        timestamp_ms: 430
+        timestamp_ms: 223
     })));
+    let heat = bench.fw.heat_account_ms(1, Millis(223)).unwrap();
+    assert!((199.0..=200.0).contains(&heat), "heat {heat}");
+}
+
+#[test]
+fn a_low_duty_closed_loop_runs_to_its_time_cap_heat_is_linear_in_duty() {
+    // PWM on a current-regulated supply: 300 ‰ heats at 0.3 full-duty ms per ms, so the
+    // account (steady state 300 ms) reaches 200 at 1000·ln 3 ≈ 1098 ms; 150 ‰ (steady state
+    // 150 ms) never does and runs to its 2000 ms cap.
+    let mut limits = Config::ATMEGA88PA_LIMITS;
+    limits.watchdog_ms = 5000;
+    let mut bench = Bench::<8>::session(Config::ATMEGA88PA.with_limits(limits));
+    bench.request(0, &closed_loop(1, 50, 2000, 300));
+    bench.run_deadlines(2000);
+    assert_eq!(bench.edges(1), vec![(0, true), (1098, false)]);
+    assert!(bench.events().contains(&Uplink::SafetyTrip(SafetyTrip {
+        channel: 1,
+        reason: TripReason::HeatBudget,
+        timestamp_ms: 1098
+    })));
+    assert_eq!(
+        bench.request(2000, &closed_loop(2, 50, 2000, 150)),
+        Uplink::Ack
+    );
+    bench.run_deadlines(4100);
+    assert_eq!(bench.edges(2), vec![(2000, true), (4000, false)]);
+    let heat = bench.fw.heat_account_ms(2, Millis(4000)).unwrap();
+    assert!(
+        (129.0..=130.0).contains(&heat),
+        "150 ‰ for 2 s: 150·(1 − e⁻²) ≈ 129.7, got {heat}"
+    );
+    assert_eq!(bench.fw.counters().trips, 1);
 }
 
 #[test]

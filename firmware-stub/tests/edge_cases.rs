@@ -112,7 +112,7 @@ fn a_reply_lost_to_a_full_queue_is_answered_on_retry() {
 #[test]
 fn hello_mid_session_starts_clean() {
     let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
-    bench.request(0, &pulse_at(2, 300, 1000));
+    bench.request(0, &pulse_at(2, 200, 1000));
     let sub = Subscription {
         period_ms: 10,
         sensors: SensorWindow { first: 0, count: 1 },
@@ -136,11 +136,12 @@ fn hello_mid_session_starts_clean() {
 fn cooldown_and_heat_survive_a_new_session() {
     // a Hello cannot be used to dodge the interlocks: the accounts are per channel, not per session
     let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
-    bench.request(0, &pulse_at(0, 400, 1000));
-    bench.run_every_ms(1, 400);
-    bench.request(401, &hello());
+    // 220 ms at full duty from cold: 1000·(1 − 0.999²²⁰) ≈ 197.5 ms-equivalent
+    bench.request(0, &pulse_at(0, 220, 1000));
+    bench.run_every_ms(1, 220);
+    bench.request(221, &hello());
     assert_eq!(
-        bench.request(402, &pulse_at(0, 10, 1000)),
+        bench.request(222, &pulse_at(0, 10, 1000)),
         Uplink::Nack(ErrorCode::CoolingDown)
     );
     assert_eq!(

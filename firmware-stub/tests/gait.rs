@@ -4,10 +4,11 @@
 
 mod common;
 use common::Bench;
-use meshworm_firmware::Config;
 use meshworm_firmware::gait::{
-    PAPER_LONG_WAVE, PAPER_SHORT_WAVE, contracts, long_wave, short_wave,
+    MIN_CLIPPED_PULSE_MS, PAPER_LONG_WAVE, PAPER_SHORT_WAVE, contracts, long_wave, short_wave,
 };
+use meshworm_firmware::heat::{HEAT_ONE_MS, heat_after, ms_until_budget};
+use meshworm_firmware::{Config, Millis};
 use meshworm_protocol::{
     Direction, Duty, ErrorCode, Gait, GaitDone, GaitPhase, Pulse, Request, SafetyTrip, TripReason,
     Uplink,
@@ -20,8 +21,27 @@ fn board() -> Bench<8> {
     Bench::session(Config::ATMEGA88PA.with_limits(limits))
 }
 
+/// The next off edge of `segment` after `on`.
+fn off_after(bench: &Bench<8>, segment: usize, on: u32) -> Option<u32> {
+    bench
+        .edges(segment)
+        .iter()
+        .find(|&&(t, level)| !level && t > on)
+        .map(|e| e.0)
+}
+
+/// Whether the board reported `SafetyTrip{segment, HeatBudget}` at `tick`.
+fn heat_trip_at(bench: &Bench<8>, segment: usize, tick: u32) -> bool {
+    bench.events().contains(&Uplink::SafetyTrip(SafetyTrip {
+        channel: u8::try_from(segment).unwrap(),
+        reason: TripReason::HeatBudget,
+        timestamp_ms: tick,
+    }))
+}
+
 /// Which channels switched on at each slot start, as a slot × segment 0/1 matrix, and checks
-/// every one switched off exactly `pulse_ms` later.
+/// every one switched off exactly `pulse_ms` later — or earlier, clipped by the heat budget,
+/// with a `HeatBudget` trip at that tick.
 fn activation_matrix(bench: &Bench<8>, gait: &Gait, start: u32, cycle: u32) -> Vec<Vec<u8>> {
     let segments = u32::from(gait.segments);
     let period = u32::from(gait.period_ms);
@@ -33,9 +53,15 @@ fn activation_matrix(bench: &Bench<8>, gait: &Gait, start: u32, cycle: u32) -> V
                     let edges = bench.edges(segment);
                     let on = edges.contains(&(slot_start, true));
                     if on {
+                        let full = slot_start + u32::from(gait.pulse_ms);
+                        let off = off_after(bench, segment, slot_start);
                         assert!(
-                            edges.contains(&(slot_start + u32::from(gait.pulse_ms), false)),
-                            "segment {segment} slot {slot}: no off edge {} ms later ({edges:?})",
+                            off == Some(full)
+                                || off.is_some_and(|t| t < full
+                                    && t >= slot_start + MIN_CLIPPED_PULSE_MS
+                                    && heat_trip_at(bench, segment, t)),
+                            "segment {segment} slot {slot}: off at {off:?}, not {} ms later \
+                             nor clipped with a trip ({edges:?})",
                             gait.pulse_ms
                         );
                     }
@@ -123,14 +149,70 @@ fn fig13_long_wave_activation_pattern_on_the_pins() {
             "cycle {cycle}"
         );
     }
-    assert!(
-        bench
-            .events()
+    // the pattern holds; pulses the heat budget clipped (each segment is pulsed in two
+    // consecutive slots) are the only trips, one per clipped pulse
+    let trips: Vec<SafetyTrip> = bench
+        .events()
+        .into_iter()
+        .filter_map(|e| match e {
+            Uplink::SafetyTrip(t) => Some(t),
+            _ => None,
+        })
+        .collect();
+    assert!(!trips.is_empty());
+    assert!(trips.iter().all(|t| t.reason == TripReason::HeatBudget));
+    for trip in &trips {
+        let segment = usize::from(trip.channel);
+        let edges = bench.edges(segment);
+        let on = edges
             .iter()
-            .all(|e| !matches!(e, Uplink::SafetyTrip(_))),
-        "{:?}",
-        bench.events()
+            .rev()
+            .find(|&&(t, level)| level && t < trip.timestamp_ms)
+            .unwrap()
+            .0;
+        assert_eq!(off_after(&bench, segment, on), Some(trip.timestamp_ms));
+        assert!(trip.timestamp_ms - on < u32::from(PAPER_LONG_WAVE.pulse_ms));
+    }
+    assert_eq!(
+        bench.fw.counters().trips,
+        u32::try_from(trips.len()).unwrap()
     );
+}
+
+#[test]
+fn long_wave_second_pulse_is_clipped_at_the_exact_tick_the_account_reaches_the_budget() {
+    let mut bench = board();
+    assert_eq!(
+        bench.request(0, &Request::StartGait(PAPER_LONG_WAVE)),
+        Uplink::Ack
+    );
+    bench.run_deadlines(999);
+    // segment 1 is contracted in slots 0 (t = 0) and 1 (t = 500): 200 ms from cold, then 300
+    // ms off, then the second pulse starts with the account at about 134 ms-equivalent
+    let tau = Config::ATMEGA88PA.heat_time_constant_ms;
+    let budget = u32::from(Config::ATMEGA88PA_LIMITS.heat_budget_ms) * HEAT_ONE_MS;
+    let after_first = heat_after(0, 1000, 200, tau);
+    let at_second = heat_after(after_first, 0, 300, tau);
+    let clip = ms_until_budget(at_second, 1000, budget, 200, tau).unwrap();
+    assert!(
+        (70..90).contains(&clip),
+        "second pulse clipped to {clip} ms"
+    );
+    assert_eq!(
+        bench.edges(1),
+        vec![(0, true), (200, false), (500, true), (500 + clip, false)]
+    );
+    // the cut lands on the last tick at or under the budget: one more ms would pass it
+    let at_cut = bench.fw.heat_account_ms(1, Millis(500 + clip)).unwrap();
+    assert!(
+        at_cut <= 200.0 && at_cut > 199.0,
+        "account at the cut {at_cut}"
+    );
+    assert!(heat_after(at_second, 1000, clip + 1, tau) > budget);
+    assert!(heat_trip_at(&bench, 1, 500 + clip));
+    // segment 2's first pulse (slot 1) is from cold and runs in full
+    assert_eq!(bench.edges(2), vec![(500, true), (700, false)]);
+    assert_eq!(bench.fw.counters().trips, 1);
 }
 
 #[test]
@@ -313,21 +395,36 @@ fn manual_pulses_on_gait_channels_are_busy_others_allowed() {
 }
 
 #[test]
-fn gait_pulse_over_the_heat_budget_is_skipped_and_reported_gait_goes_on() {
+fn gait_pulses_over_the_heat_budget_are_clipped_and_reported_gait_goes_on() {
     let mut bench = board();
-    // one segment, a 400 ms pulse every 500 ms: the first fits (330 ms-equivalent), the next
-    // ones would pass 350 until the account has leaked enough
-    let gait = short_wave(1, 500, 400, Duty::FULL, Direction::Forward, Some(8));
+    // one segment, a 200 ms full-duty pulse every 500 ms (average duty 0.4, twice what the
+    // 200 ms budget sustains): every pulse starts on time, and each one that would pass the
+    // budget ends exactly when the account reaches it
+    let gait = short_wave(1, 500, 200, Duty::FULL, Direction::Forward, Some(8));
     assert_eq!(bench.request(0, &Request::StartGait(gait)), Uplink::Ack);
-    for t in 1..=4000 {
-        if t % 400 == 0 {
-            bench.request(t, &Request::Heartbeat);
-        } else {
-            bench.poll(t);
+    bench.run_deadlines(4000);
+    let tau = Config::ATMEGA88PA.heat_time_constant_ms;
+    let budget = u32::from(Config::ATMEGA88PA_LIMITS.heat_budget_ms) * HEAT_ONE_MS;
+    // independent replay of the account over the expected schedule
+    let mut heat = 0u32;
+    let mut last_off = 0u32;
+    let mut expected = Vec::new();
+    let mut clipped = Vec::new();
+    for k in 0..8u32 {
+        let start = 500 * k;
+        heat = heat_after(heat, 0, start - last_off, tau);
+        let on = ms_until_budget(heat, 1000, budget, 200, tau).unwrap();
+        assert!(on >= MIN_CLIPPED_PULSE_MS);
+        if on < 200 {
+            clipped.push(start + on);
         }
+        heat = heat_after(heat, 1000, on, tau);
+        assert!(heat <= budget);
+        last_off = start + on;
+        expected.extend([(start, true), (start + on, false)]);
     }
-    let on_ticks: Vec<u32> = bench.edges(0).iter().filter(|e| e.1).map(|e| e.0).collect();
-    assert_eq!(on_ticks, vec![0, 3000]);
+    assert_eq!(bench.edges(0), expected);
+    assert!(clipped.len() >= 6, "{expected:?}");
     let heat_trips: Vec<u32> = bench
         .events()
         .iter()
@@ -340,12 +437,56 @@ fn gait_pulse_over_the_heat_budget_is_skipped_and_reported_gait_goes_on() {
             _ => None,
         })
         .collect();
-    assert_eq!(heat_trips, vec![500, 1000, 1500, 2000, 2500, 3500]);
+    assert_eq!(heat_trips, clipped);
+    assert_eq!(
+        bench.fw.counters().trips,
+        u32::try_from(clipped.len()).unwrap()
+    );
     assert!(
         bench
             .events()
             .contains(&Uplink::GaitDone(GaitDone { cycles: 8 }))
     );
+}
+
+#[test]
+fn gait_pulse_with_too_little_headroom_is_skipped_and_reported() {
+    let mut bench = board();
+    let no_cooldown = common::limits_with(bench.limits(), |l| l.min_cooldown_ms = 0);
+    bench.request(0, &Request::SetLimits(no_cooldown));
+    // heat segment 0 to the budget with a request pulse (223 ms from cold)
+    assert_eq!(
+        bench.request(
+            0,
+            &Request::Pulse(Pulse {
+                channel: 0,
+                duration_ms: 223,
+                duty: Duty::FULL
+            })
+        ),
+        Uplink::Ack
+    );
+    bench.run_deadlines(223);
+    // start the gait at the first tick where between 1 and MIN_CLIPPED_PULSE_MS − 1 ms of
+    // headroom has leaked back
+    let tau = Config::ATMEGA88PA.heat_time_constant_ms;
+    let budget = u32::from(Config::ATMEGA88PA_LIMITS.heat_budget_ms) * HEAT_ONE_MS;
+    let at_end = heat_after(0, 1000, 223, tau);
+    let headroom =
+        |t: u32| ms_until_budget(heat_after(at_end, 0, t - 223, tau), 1000, budget, 200, tau);
+    let start = (224..400)
+        .find(|&t| headroom(t).is_some_and(|ms| (1..MIN_CLIPPED_PULSE_MS).contains(&ms)))
+        .unwrap();
+    let gait = short_wave(1, 1000, 200, Duty::FULL, Direction::Forward, Some(2));
+    assert_eq!(bench.request(start, &Request::StartGait(gait)), Uplink::Ack);
+    bench.run_deadlines(start + 999);
+    assert_eq!(bench.edges(0), vec![(0, true), (223, false)], "skipped");
+    assert!(heat_trip_at(&bench, 0, start));
+    assert!(bench.fw.gait_phase().is_some(), "the gait goes on");
+    // a cycle later the account has leaked: the next pulse runs (clipped or not)
+    bench.run_deadlines(start + 1100);
+    assert_eq!(bench.edges(0)[2], (start + 1000, true));
+    assert!(bench.fw.counters().trips >= 1);
 }
 
 #[test]

@@ -6,8 +6,9 @@
 //! * no pulse lasts longer than the `max_on_ms` in force when it started;
 //! * no channel restarts before `min_cooldown_ms` (in force at the restart) after its last off;
 //! * never more channels on than the `max_channels_on` in force;
-//! * the I²t heat account, recomputed from the pin history, never passes the cap, and ends
-//!   every pulse at or below the budget in force when the pulse started.
+//! * the heat account, recomputed from the pin history (linear in the duty the gate applies:
+//!   PWM of a current-regulated supply, see `meshworm_firmware::heat`), never passes the cap,
+//!   and ends every pulse at or below the budget in force when the pulse started.
 
 mod common;
 use common::{Bench, frame, hello};
@@ -210,6 +211,8 @@ fn check(bench: &Bench<8>, log: &LimitLog, end: u32, config: &Config) -> Result<
     let caps = config.caps;
     let tau = f64::from(config.heat_time_constant_ms);
     let a = 1.0 - 1.0 / tau;
+    let max_gate_duty = f64::from(bench.hw.borrow().max_duty);
+    assert_eq!(config.heat_law, meshworm_firmware::heat::HeatLaw::Linear);
     let mut on_count_at: std::collections::BTreeMap<u32, i32> = std::collections::BTreeMap::new();
     for channel in 0..8 {
         let edges: Vec<_> = changes.iter().filter(|c| c.channel == channel).collect();
@@ -265,7 +268,7 @@ fn check(bench: &Bench<8>, log: &LimitLog, end: u32, config: &Config) -> Result<
                 if change.tick != t {
                     break;
                 }
-                let new_duty = f64::from(change.duty) / 1000.0;
+                let new_duty = f64::from(change.duty) / max_gate_duty;
                 if duty > 0.0 && new_duty == 0.0 {
                     prop_assert!(
                         heat <= pulse_start_budget + 0.05,
@@ -278,7 +281,8 @@ fn check(bench: &Bench<8>, log: &LimitLog, end: u32, config: &Config) -> Result<
                 duty = new_duty;
                 next.next();
             }
-            heat = a * heat + duty * duty;
+            // mean coil power ∝ duty (not duty²): the gate switches a regulated current
+            heat = a * heat + duty;
             prop_assert!(
                 heat <= f64::from(caps.heat_budget_ms) + 0.05,
                 "channel {channel}: heat {heat:.2} at {t}"

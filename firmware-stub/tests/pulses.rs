@@ -3,6 +3,7 @@
 
 mod common;
 use common::{Bench, limits_with};
+use meshworm_firmware::heat::HeatLaw;
 use meshworm_firmware::{ALL_CHANNELS, Config};
 use meshworm_protocol::{
     ChannelSelect, Duty, ErrorCode, Limits, Pulse, Request, SafetyTrip, TripReason, Uplink,
@@ -176,26 +177,47 @@ fn channel_budget_caps_simultaneous_channels() {
 
 #[test]
 fn heat_budget_refuses_a_pulse_that_would_pass_it() {
-    // cold channel, full duty, τ = 1000 ms, budget 350 ms: 1000·(1 − 0.999ᵏ) ≤ 350 ⇔ k ≤ 430
+    // cold channel, full duty, τ = 1000 ms, budget 200 ms: 1000·(1 − 0.999ᵏ) ≤ 200 ⇔ k ≤ 223
     let mut bench = board();
     assert_eq!(
-        bench.request(0, &pulse(0, 431)),
+        bench.request(0, &pulse(0, 224)),
         Uplink::Nack(ErrorCode::LimitExceeded)
     );
-    assert_eq!(bench.request(0, &pulse(0, 430)), Uplink::Ack);
-    bench.run_every_ms(1, 430);
+    assert_eq!(bench.request(0, &pulse(0, 223)), Uplink::Ack);
+    bench.run_every_ms(1, 223);
     let heat = bench
         .fw
-        .heat_account_ms(0, meshworm_firmware::Millis(430))
+        .heat_account_ms(0, meshworm_firmware::Millis(223))
         .unwrap();
-    assert!((349.0..=350.0).contains(&heat), "heat {heat}");
+    assert!((199.0..=200.0).contains(&heat), "heat {heat}");
     // right after: a short pulse is refused until the account has leaked
     assert_eq!(
-        bench.request(600, &pulse(0, 100)),
+        bench.request(400, &pulse(0, 100)),
         Uplink::Nack(ErrorCode::LimitExceeded)
     );
-    // half duty heats a quarter as fast: a long half-duty pulse fits where full did not
-    assert_eq!(bench.request(0, &pulse_at(1, 1000, 500)), Uplink::Ack);
+    // half duty heats half as fast (PWM of a current-regulated supply): 400 ms at 500 ‰ fits
+    // (500·(1 − 0.999⁴⁰⁰) ≈ 165) where 400 ms at full duty did not
+    assert_eq!(bench.request(0, &pulse_at(1, 400, 500)), Uplink::Ack);
+}
+
+#[test]
+fn partial_duty_is_accounted_linearly_not_squared() {
+    // The emulator measurement behind the linear law: 2 s at 450 ‰ reached 248 °C when the
+    // account took duty². Linear: 450·(1 − 0.999ᵏ) ≤ 200 ⇔ k ≤ 587.
+    let mut bench = board();
+    assert_eq!(
+        bench.request(0, &pulse_at(0, 2000, 450)),
+        Uplink::Nack(ErrorCode::LimitExceeded)
+    );
+    assert_eq!(
+        bench.request(0, &pulse_at(0, 588, 450)),
+        Uplink::Nack(ErrorCode::LimitExceeded)
+    );
+    assert_eq!(bench.request(0, &pulse_at(0, 587, 450)), Uplink::Ack);
+    // a board configured for a current-level drive (heat ∝ duty²) accepts the 2 s pulse:
+    // 0.45² ≈ 0.203 per ms, 203·(1 − 0.999²⁰⁰⁰) ≈ 176 ≤ 200
+    let mut square = Bench::<8>::session(Config::ATMEGA88PA.with_heat_law(HeatLaw::Square));
+    assert_eq!(square.request(0, &pulse_at(0, 2000, 450)), Uplink::Ack);
 }
 
 #[test]
@@ -219,7 +241,7 @@ fn heat_account_leaks_exponentially() {
 #[test]
 fn lowering_max_on_cuts_a_running_pulse_as_defence_in_depth() {
     let mut bench = board();
-    bench.request(0, &pulse(1, 300));
+    assert_eq!(bench.request(0, &pulse(1, 200)), Uplink::Ack);
     bench.run_every_ms(1, 50);
     let lower = limits_with(bench.limits(), |l| l.max_on_ms = 120);
     assert!(
@@ -241,7 +263,7 @@ fn lowering_max_on_cuts_a_running_pulse_as_defence_in_depth() {
 #[test]
 fn lowering_the_heat_budget_cuts_a_running_pulse_at_the_new_budget() {
     let mut bench = board();
-    bench.request(0, &pulse(1, 300));
+    assert_eq!(bench.request(0, &pulse(1, 200)), Uplink::Ack);
     let lower = limits_with(bench.limits(), |l| l.heat_budget_ms = 100);
     bench.request(10, &Request::SetLimits(lower));
     bench.run_deadlines(400);
@@ -263,7 +285,7 @@ fn set_limits_above_a_cap_is_refused_and_changes_nothing() {
     let before = bench.limits();
     let too_high = limits_with(before, |l| {
         l.max_on_ms = 100; // a legal lowering …
-        l.heat_budget_ms = 401; // … with one field past its cap
+        l.heat_budget_ms = 201; // … with one field past its cap
     });
     assert_eq!(
         bench.request(0, &Request::SetLimits(too_high)),
@@ -286,20 +308,30 @@ fn set_limits_above_a_cap_is_refused_and_changes_nothing() {
 #[test]
 fn set_limits_may_raise_up_to_the_cap_and_replies_with_limits_in_force() {
     let mut bench = board();
+    let lowered = limits_with(bench.limits(), |l| l.heat_budget_ms = 100);
+    assert_eq!(
+        bench.request(0, &Request::SetLimits(lowered)),
+        Uplink::Limits(lowered)
+    );
+    // with 100 ms a 150 ms full-duty pulse does not fit (1000·(1 − 0.999¹⁵⁰) ≈ 139)
+    assert_eq!(
+        bench.request(1, &pulse(0, 150)),
+        Uplink::Nack(ErrorCode::LimitExceeded)
+    );
     let raised = limits_with(bench.limits(), |l| {
-        l.heat_budget_ms = 400;
+        l.heat_budget_ms = Config::ATMEGA88PA_CAPS.heat_budget_ms;
         l.watchdog_ms = 5000;
     });
     assert_eq!(
-        bench.request(0, &Request::SetLimits(raised)),
+        bench.request(2, &Request::SetLimits(raised)),
         Uplink::Limits(raised)
     );
     assert_eq!(
-        bench.request(1, &Request::GetLimits),
+        bench.request(3, &Request::GetLimits),
         Uplink::Limits(raised)
     );
-    // with the larger budget a 500 ms full-duty pulse now fits (1000·(1 − 0.999⁵⁰⁰) ≈ 394)
-    assert_eq!(bench.request(2, &pulse(0, 500)), Uplink::Ack);
+    // back at the 200 ms cap it fits again
+    assert_eq!(bench.request(4, &pulse(0, 150)), Uplink::Ack);
 }
 
 #[test]
@@ -344,8 +376,8 @@ fn lowering_limits_then_raising_them_back() {
 #[test]
 fn channel_off_one_and_all() {
     let mut bench = board();
-    bench.request(0, &pulse(0, 300));
-    bench.request(0, &pulse(1, 300));
+    bench.request(0, &pulse(0, 200));
+    bench.request(0, &pulse(1, 200));
     assert_eq!(
         bench.request(10, &Request::ChannelOff(ChannelSelect::One(0))),
         Uplink::Ack
@@ -373,7 +405,7 @@ fn channel_off_one_and_all() {
 #[test]
 fn gate_error_switches_every_channel_off_with_a_hardware_fault_trip() {
     let mut bench = board();
-    bench.request(0, &pulse(0, 300));
+    bench.request(0, &pulse(0, 200));
     bench.hw.borrow_mut().fail_gate = Some(5);
     assert_eq!(
         bench.request(5, &pulse(5, 100)),
@@ -395,7 +427,7 @@ fn gate_error_switches_every_channel_off_with_a_hardware_fault_trip() {
 #[test]
 fn adc_error_switches_every_channel_off() {
     let mut bench = board();
-    bench.request(0, &pulse(0, 300));
+    bench.request(0, &pulse(0, 200));
     bench.hw.borrow_mut().fail_adc = true;
     let window = meshworm_protocol::SensorWindow { first: 0, count: 2 };
     assert_eq!(

@@ -47,8 +47,8 @@ fn hello_reply_reports_board_limits_and_caps() {
     assert_eq!(info.limits, Config::ATMEGA88PA_LIMITS);
     assert_eq!(info.caps, Config::ATMEGA88PA_CAPS);
     assert_eq!(info.limits.max_on_ms, 2000);
-    assert_eq!(info.limits.heat_budget_ms, 350);
-    assert_eq!(info.caps.heat_budget_ms, 400);
+    assert_eq!(info.limits.heat_budget_ms, 200);
+    assert_eq!(info.caps.heat_budget_ms, 200);
     assert_eq!(info.limits.min_cooldown_ms, 100);
     assert_eq!(info.limits.max_channels_on, 3);
     assert_eq!(info.limits.watchdog_ms, 1000);
@@ -107,7 +107,7 @@ fn hello_with_wrong_version_or_hash_is_refused() {
 #[test]
 fn a_failed_hello_closes_an_open_session_and_stops_everything() {
     let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
-    assert_eq!(bench.request(10, &pulse(1, 300)), Uplink::Ack);
+    assert_eq!(bench.request(10, &pulse(1, 200)), Uplink::Ack);
     assert!(bench.on(1));
     let bad = Request::Hello(Hello {
         protocol_version: 0,
@@ -136,8 +136,8 @@ fn heartbeat_needs_a_session_and_is_acked_in_one() {
 #[test]
 fn emergency_stop_switches_everything_off_and_latches_until_hello() {
     let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
-    assert_eq!(bench.request(0, &pulse(0, 300)), Uplink::Ack);
-    assert_eq!(bench.request(0, &pulse(2, 300)), Uplink::Ack);
+    assert_eq!(bench.request(0, &pulse(0, 200)), Uplink::Ack);
+    assert_eq!(bench.request(0, &pulse(2, 200)), Uplink::Ack);
     assert!(bench.on(0) && bench.on(2));
     assert_eq!(bench.request(40, &Request::EmergencyStop), Uplink::Ack);
     assert!(!bench.on(0) && !bench.on(2));

@@ -11,7 +11,8 @@ fn board() -> Bench<8> {
 }
 
 fn start_activity(bench: &mut Bench<8>) {
-    // a two-segment gait on channels 0‥1 and a gentle closed loop on channel 2
+    // a two-segment gait on channels 0‥1 and a gentle closed loop on channel 2 (150 ‰: its
+    // heat account settles at 150 ms-equivalent, under the 200 ms budget)
     let gait =
         meshworm_firmware::gait::short_wave(2, 1000, 100, Duty::FULL, Direction::Forward, None);
     assert_eq!(bench.request(0, &Request::StartGait(gait)), Uplink::Ack);
@@ -19,7 +20,7 @@ fn start_activity(bench: &mut Bench<8>) {
         channel: 2,
         target_counts: 100,
         max_on_ms: 2000,
-        duty: Duty::from_permille(300).unwrap(),
+        duty: Duty::from_permille(150).unwrap(),
     };
     assert_eq!(
         bench.request(0, &Request::ClosedLoopPulse(closed_loop)),

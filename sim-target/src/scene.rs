@@ -455,6 +455,9 @@ pub struct NumericsSpec {
     pub max_step_s: f64,
     /// Largest temperature change of one thermal sub-step (K); `None` = no sub-stepping.
     pub max_temperature_step_k: Option<f64>,
+    /// Largest change of any martensite fraction over one outer (mechanics and ground) step;
+    /// `None` = fixed outer steps of `max_step_s`. Thermal sub-steps are limited separately.
+    pub max_fraction_step: Option<f64>,
     /// Newton tolerance of the mechanics (relative to the tendon length).
     pub newton_tolerance: f64,
     /// Newton iteration cap.
@@ -467,6 +470,7 @@ impl Default for NumericsSpec {
             method: MethodSpec::Exponential,
             max_step_s: 1e-3,
             max_temperature_step_k: Some(0.5),
+            max_fraction_step: None,
             newton_tolerance: 1e-13,
             newton_max_iterations: 40,
         }
@@ -918,6 +922,11 @@ impl Scene {
             && !(k.is_finite() && k > 0.0)
         {
             return err("numerics.max_temperature_step_k", "must be positive");
+        }
+        if let Some(k) = n.max_fraction_step
+            && !(k.is_finite() && k > 0.0 && k <= 1.0)
+        {
+            return err("numerics.max_fraction_step", "must be within (0, 1]");
         }
         if !(n.newton_tolerance.is_finite() && n.newton_tolerance > 0.0) {
             return err("numerics.newton_tolerance", "must be positive");

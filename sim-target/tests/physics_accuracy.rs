@@ -1,6 +1,6 @@
 //! Error against run time: sweeps run, references agree, errors shrink with the step, the
 //! default method stays stable where RK4 blows up.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::numerics::{Method, accuracy::run_sweep};
 use meshworm_sim::scene::Scene;
@@ -60,9 +60,14 @@ fn stiff_sweep_default_is_stable_rk4_is_not() {
     let exp = run_sweep(&scene, Method::Exponential, &[1e-4, 1e-3, 1e-2, 1e-1], 2.5).unwrap();
     print(&exp);
     assert!(exp.iter().all(|r| r.stable));
-    let rk4 = run_sweep(&scene, Method::Rk4, &[1e-5 * 4.0, 1e-3], 2.5).unwrap();
+    // In the band the fast eigenvalue is ≈ −k·(1 + L·|∂ξ_eq/∂T|/c) ≈ −2e5 1/s: RK4 needs
+    // h ≲ 14 µs there. At 10 µs it agrees with the references; at 1 ms it blows up.
+    let rk4 = run_sweep(&scene, Method::Rk4, &[1e-5, 1e-3], 2.5).unwrap();
     print(&rk4);
-    assert!(rk4[0].stable, "RK4 is stable for h·k < 2.8");
+    assert!(
+        rk4[0].stable && rk4[0].linf_error < 1e-3,
+        "RK4 inside its stability limit"
+    );
     assert!(
         !rk4[1].stable || rk4[1].linf_error > 1e-1,
         "RK4 at h·k = 50 must fail"

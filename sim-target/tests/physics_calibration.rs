@@ -2,7 +2,7 @@
 //! optimum pulse length of f_obj = (1 − t/t_max)·δ(t) (δ: radius deflection reached by a pulse
 //! of length t) lies within the paper's τ ≈ 680 ms ± 25 %. Our own search here: a coarse grid,
 //! then golden-section refinement (the driver runs its steepest descent on the board).
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::World;
 use meshworm_sim::scene::Scene;

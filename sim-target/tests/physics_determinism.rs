@@ -1,5 +1,5 @@
 //! One seed → bit-identical runs; another seed → different noise, same physics.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::{World, schedule::GaitSchedule};
 use meshworm_sim::scene::Scene;
@@ -63,4 +63,10 @@ fn hall_counts_follow_the_inverse_cube_law() {
     let ratio = v1.powf(-1.0 / 3.0) / v0.powf(-1.0 / 3.0);
     assert!((ratio - s1 / s0).abs() < 1e-12, "{ratio} vs {}", s1 / s0);
     assert!(c1 <= 1023);
+}
+
+#[test]
+fn world_is_send() {
+    fn assert_send<T: Send>() {}
+    assert_send::<World>();
 }

@@ -1,5 +1,5 @@
 //! Energy bookkeeping: ∫I²R dt = m·c·ΔT + ∫h·A·(T − T_amb) dt + latent heat, on the paper scene.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::{World, schedule::GaitSchedule};
 use meshworm_sim::scene::Scene;

@@ -1,6 +1,6 @@
 //! Fig. 12 on segment-bench: at 400 mA a given radius deflection is reached sooner and with
 //! less energy than at 200 mA.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::World;
 use meshworm_sim::scene::Scene;

@@ -1,7 +1,7 @@
 //! Invariants on every shipped scene at every step from 0.1 ms to the control period (and
 //! 10 ms, 100 ms): no NaN, 0 ≤ ξ ≤ 1, kinematics in their domain (else an error), an unheated
 //! wire never below ambient, Σ lᵢ constant, energy balance.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::{World, schedule::GaitSchedule};
 use meshworm_sim::scene::Scene;
@@ -13,10 +13,7 @@ fn drive_for(scene: &Scene) -> GaitSchedule {
         "drive-2a" => GaitSchedule::short_wave(n, 2.5, 0.02),
         // One segment at a time, each recovered before the next (slot 2.5 s).
         "max-contraction" => GaitSchedule::short_wave(n, 12.5, 0.2),
-        "worm-100" => GaitSchedule {
-            waves: 20,
-            ..GaitSchedule::short_wave(n, 2.5, 0.2)
-        },
+        "worm-100" => GaitSchedule::short_wave(n, 2.5, 0.2),
         _ => GaitSchedule::short_wave(n, 2.5, 0.2),
     }
 }

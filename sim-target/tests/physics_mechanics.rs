@@ -1,6 +1,6 @@
 //! Mechanics: the Schur-complement Newton step equals a dense nalgebra LU solve of the KKT
 //! system; tendons hold Σ lᵢ; the profile follows eqs. 3–5; hysteresis is continuous.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::{World, schedule::GaitSchedule};
 use meshworm_sim::scene::Scene;

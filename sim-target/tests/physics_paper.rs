@@ -1,6 +1,6 @@
 //! Paper figures from the model, driven by the test-only gait schedule applied to the World
 //! directly (the firmware-driven versions are the board engineer's `paper_*.rs`).
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 mod physics_support;
 
 use meshworm_sim::physics::schedule::GaitSchedule;

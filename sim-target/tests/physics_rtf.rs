@@ -1,6 +1,6 @@
 //! Physics-only real-time factor (simulated s per wall s) of paper, worm-100 and stiff, and the
 //! thermal safety figures for the firmware's I²t interlock. Prints; asserts only physics.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::time::Instant;
 
@@ -9,22 +9,34 @@ use meshworm_sim::scene::Scene;
 
 #[test]
 fn print_physics_real_time_factor() {
-    for (name, waves) in [("paper", 1), ("worm-100", 20), ("stiff", 1)] {
-        let scene = Scene::builtin(name).unwrap();
+    let adaptive = "base = \"paper\"\nname = \"paper-adaptive\"\n[numerics]\nmax_step_s = 0.05\nmax_fraction_step = 0.02\n";
+    for (name, waves) in [
+        ("paper", 1),
+        ("paper-adaptive", 1),
+        ("worm-100", 1),
+        ("stiff", 1),
+    ] {
+        let scene = if name == "paper-adaptive" {
+            Scene::from_toml(adaptive, name).unwrap()
+        } else {
+            Scene::builtin(name).unwrap()
+        };
         let sched = GaitSchedule {
             waves,
             ..GaitSchedule::short_wave(scene.segments(), 2.5, 0.2)
         };
         let mut world = World::new(&scene, 1).unwrap();
         let seconds = 10.0;
-        // Advance in 1 ms calls, as the board does at its control period.
+        // Calls at the gait's switching instants only, as the board does when the firmware is
+        // idle between deadlines (it skips idle ticks).
         let start = Instant::now();
-        sched.run(&mut world, seconds, 1e-3, |_| {}).unwrap();
+        sched.run(&mut world, seconds, 1.0, |_| {}).unwrap();
         let wall = start.elapsed().as_secs_f64();
         println!(
-            "RTF {name}: {:.0}× (physics only, {} segments, 1 ms calls)",
+            "RTF {name}: {:.0}× (physics only, {} segments, calls at switches; {:?})",
             seconds / wall,
-            scene.segments()
+            scene.segments(),
+            world.counters()
         );
         assert!(world.truth().time_s > seconds - 1e-9);
     }

@@ -1,5 +1,5 @@
 //! The thermal-only case against its exact exponential solution between switches.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::numerics::{Method, accuracy::run_sweep};
 use meshworm_sim::physics::World;

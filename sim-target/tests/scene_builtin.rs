@@ -1,6 +1,6 @@
 //! Scenes: every built-in loads, models are only built where needed, bad files are reported
 //! with file, line and field.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use meshworm_sim::physics::World;
 use meshworm_sim::scene::{Scene, SceneError};

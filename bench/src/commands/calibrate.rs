@@ -14,11 +14,12 @@ use serde_json::json;
 
 use super::Context;
 use super::gait::{duty_from_fraction, finite};
-use super::pulse::full_scale_a;
+use super::pulse::{full_scale_a, heat_limited_ms, heat_tau_ms};
 use crate::cli::CalibrateArgs;
 use crate::output::table::num;
 use crate::output::{Chart, Csv, Output, Series, Table};
 use crate::target::Target;
+use meshworm_protocol::Limits;
 
 /// What to calibrate.
 #[derive(Debug, Clone)]
@@ -63,6 +64,8 @@ pub struct CalibrationOutcome {
     pub t_max_ms: f64,
     /// Whether the descent converged.
     pub converged: bool,
+    /// Where the drive came from ("the scene's calibration drive", "--duty").
+    pub drive_source: &'static str,
     /// The board's I²t heat budget (full-duty ms).
     pub heat_budget_ms: u16,
     /// What ran.
@@ -81,9 +84,10 @@ impl CalibrationOutcome {
     /// A sentence on the drive.
     pub fn drive_note(&self) -> String {
         format!(
-            "{} (the scene's calibration drive: at full duty a {:.0} ms pulse is past the board's I²t budget of {} ms \
+            "{} ({}: at full duty a {:.0} ms pulse is past the board's I²t budget of {} ms \
              and would overheat the wire in free air), t_max = {:.0} ms, {} iterations{}.",
             self.drive_text(),
+            self.drive_source,
             self.tau_opt_ms,
             self.heat_budget_ms,
             self.t_max_ms,
@@ -142,9 +146,42 @@ pub fn run_calibration(
             info.adc_channels
         );
     }
+    // Keep the descent inside the pulses the board accepts at this duty: lower its max on-time
+    // to what the I²t budget allows (limits can always be lowered), and start well inside.
+    let limits = target
+        .board
+        .get_limits()
+        .context("cannot read the board's limits")?;
+    let heat_max = heat_limited_ms(
+        duty,
+        f64::from(limits.heat_budget_ms),
+        heat_tau_ms(target),
+        0.1,
+    );
+    let lowered = heat_max < f64::from(limits.max_on_ms);
+    if lowered {
+        let max_on_ms = heat_max.floor().clamp(1.0, f64::from(u16::MAX)) as u16;
+        target
+            .board
+            .set_limits(&Limits {
+                max_on_ms,
+                ..limits
+            })
+            .context("cannot lower the board's max on-time to its heat budget")?;
+    }
+    let usable_ms = heat_max.min(f64::from(limits.max_on_ms)).min(t_max_ms);
+    if plan.start_ms.is_none() {
+        spec.start = spec
+            .start
+            .min(Duration::from_secs_f64(0.6 * usable_ms / 1000.0));
+    }
     let bar = out.progress(u64::from(spec.max_iterations), "calibrate (Fig. 19)");
-    let result = target.interruptible(|board| steepest_descent(board, &spec))?;
+    let result = target.interruptible(|board| steepest_descent(board, &spec));
     bar.finish_and_clear();
+    if lowered {
+        let _ = target.board.set_limits(&limits);
+    }
+    let result = result?;
     let calibration = result.context("the calibration failed")?;
     let current_equivalent_ma = full_scale_a(target, None).map(|full| full * duty.sqrt() * 1000.0);
     Ok(CalibrationOutcome {
@@ -165,6 +202,11 @@ pub fn run_calibration(
         t_max_ms,
         converged: calibration.converged,
         heat_budget_ms: target.board.limits().heat_budget_ms,
+        drive_source: if plan.duty.is_some() {
+            "the given drive"
+        } else {
+            "the scene's calibration drive"
+        },
         target: target.description.clone(),
     })
 }

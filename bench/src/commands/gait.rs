@@ -21,7 +21,7 @@ use crate::hall::HallLaw;
 use crate::output::table::{num, rel_diff};
 use crate::output::{Chart, Csv, Output, Series, Table};
 use crate::stats;
-use crate::target::Target;
+use crate::target::{Target, summarize_events};
 
 /// A gait to run and how to measure it.
 #[derive(Debug, Clone)]
@@ -235,8 +235,8 @@ pub struct GaitRun {
     pub truth: Option<TruthTrace>,
     /// Pulses the board started during the run (its counters).
     pub pulses: u32,
-    /// Interlock trips and other notable events.
-    pub events: Vec<String>,
+    /// Interlock trips and other events (gait completions left out).
+    pub events: Vec<Event>,
     /// Hall law per sensor (δ0 from the reading at rest).
     pub hall: Vec<HallLaw>,
     /// mm of radius per hall unit, from the scene's rest geometry (emulator only).
@@ -334,7 +334,7 @@ pub fn run_gait(target: &Target, spec: &GaitSpec, out: &Output, what: &str) -> R
         ..SensorTrace::default()
     };
     let mut events = Vec::new();
-    let collect = |t: &Target, sensors: &mut SensorTrace, events: &mut Vec<String>| {
+    let collect = |t: &Target, sensors: &mut SensorTrace, events: &mut Vec<Event>| {
         for frame in t.board.take_telemetry() {
             sensors
                 .t_s
@@ -345,7 +345,7 @@ pub fn run_gait(target: &Target, spec: &GaitSpec, out: &Output, what: &str) -> R
         for event in t.board.take_events() {
             match event {
                 Event::GaitDone(_) => {}
-                other => events.push(format!("{other:?}")),
+                other => events.push(other),
             }
         }
     };
@@ -687,7 +687,7 @@ pub fn summary_json(run: &GaitRun, s: &GaitSummary) -> Value {
         "peak_mesh_c": finite(s.peak_mesh_c),
         "rest_counts": run.sensors.rest,
         "measured_window_s": [s.window_s.0, s.window_s.1],
-        "events": run.events,
+        "events": summarize_events(&run.events),
     })
 }
 
@@ -799,7 +799,7 @@ pub fn run(ctx: &Context, args: &GaitArgs) -> Result<()> {
         truth_src.to_string(),
     ]);
     ctx.out.say(t);
-    for e in &run.events {
+    for e in summarize_events(&run.events) {
         ctx.out.say(format!("event: {e}"));
     }
     ctx.out.say_written();

@@ -78,6 +78,11 @@ fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpe
     }
 }
 
+/// Interlock trips (heat budget, max on-time …) during a gait.
+fn trips(run: &GaitRun) -> usize {
+    run.events.iter().filter(|e| matches!(e, meshworm_driver::Event::SafetyTrip(_))).count()
+}
+
 fn segments_of(target: &Target) -> Result<u8> {
     let n = target
         .scene()
@@ -236,9 +241,9 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     let less_energy = run.sweep.high_less_energy();
     let elapsed = started.elapsed().as_secs_f64();
     let source = if run.short.truth.is_some() {
-        "ground truth: segment lengths and body position (paper: camera)"
+        "measured from the ground truth: segment lengths and body position (the paper: a camera)"
     } else {
-        "n/a on a board: needs external tracking"
+        "n/a on a board: they need external tracking (the paper used a camera)"
     };
     let table_csv = {
         let mut csv = crate::output::Csv::new(&["quantity", "paper", "this_run", "difference"]);
@@ -281,13 +286,13 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         csv.push_text(&[
             "fig12_400ma_faster",
             "true",
-            &format!("{}", faster.unwrap_or(false)),
+            &faster.map_or("n/a".to_string(), |b| b.to_string()),
             "",
         ]);
         csv.push_text(&[
             "fig12_400ma_less_energy",
             "true",
-            &format!("{}", less_energy.unwrap_or(false)),
+            &less_energy.map_or("n/a".to_string(), |b| b.to_string()),
             "",
         ]);
         csv
@@ -309,13 +314,15 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "calibration_duty": run.calibration.duty,
             "calibration_current_equivalent_ma": run.calibration.current_equivalent_ma.map(finite),
             "calibration_iterations": run.calibration.iterations.len(),
-            "fig12_400ma_faster": faster.unwrap_or(false),
-            "fig12_400ma_less_energy": less_energy.unwrap_or(false),
+            "fig12_400ma_faster": faster,
+            "fig12_400ma_less_energy": less_energy,
             "fig12_levels": super::sweep::sweep_json(&run.sweep)["levels"].clone(),
             "delta_per_segment_mm": short.delta_truth_mm.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
             "peak_coil_short_wave_c": finite(short.peak_coil_c),
             "peak_coil_long_wave_c": finite(long.peak_coil_c),
             "delta_long_wave_mm": finite(long.delta_truth_mean_mm),
+            "interlock_trips_short_wave": trips(&run.short),
+            "interlock_trips_long_wave": trips(&run.long),
             "cycles": args.cycles,
             "seed": ctx.global.seed,
             "measured_from": source,
@@ -352,11 +359,15 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     t.row(&[
         "measured speed, long wave (mm/s)".to_string(),
         "below short wave".to_string(),
-        format!(
-            "{} ({})",
-            num(long.speed_measured_mm_s, 2),
-            if long_slower { "below" } else { "NOT below" }
-        ),
+        if long.speed_measured_mm_s.is_finite() {
+            format!(
+                "{} ({})",
+                num(long.speed_measured_mm_s, 2),
+                if long_slower { "below" } else { "NOT below" }
+            )
+        } else {
+            "—".to_string()
+        },
         String::new(),
     ]);
     let r_scene = run
@@ -429,14 +440,16 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         args.cycles, ctx.global.seed, run.short.target
     ));
     ctx.out.say(t);
-    ctx.out.say(format!("δ and speeds measured from {source}."));
+    ctx.out.say(format!("δ and speeds: {source}."));
     if run.short.truth.is_some() {
         ctx.out.say(format!(
-            "Hottest coil: {} °C in the short wave, {} °C in the long wave (δ {} mm): the long wave pulses each coil \
-             twice per cycle.",
-            num(short.peak_coil_c, 0),
+            "Long wave: each coil is pulsed twice per cycle; δ {} mm, hottest coil {} °C (short wave {} °C), \
+             {} interlock trip(s) (short wave {}).",
+            num(long.delta_truth_mean_mm, 2),
             num(long.peak_coil_c, 0),
-            num(long.delta_truth_mean_mm, 2)
+            num(short.peak_coil_c, 0),
+            trips(&run.long),
+            trips(&run.short)
         ));
     }
     ctx.out.say(format!(

@@ -18,7 +18,7 @@ use crate::cli::{DriveArgs, PulseArgs};
 use crate::hall::HallLaw;
 use crate::output::table::num;
 use crate::output::{Chart, Csv, Output, Series, Table};
-use crate::target::Target;
+use crate::target::{Target, summarize_events};
 
 /// The full-duty coil current (A) of a target: the scene's supply on the emulator, or
 /// `--full-scale-ma` on a board.
@@ -66,6 +66,32 @@ pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>
         (None, None) => Ok(Duty::FULL),
         (Some(_), Some(_)) => bail!("give --duty or --current-ma, not both"),
     }
+}
+
+/// The longest pulse (ms) at `duty` that the board's I²t heat account allows from a cold
+/// channel, keeping `margin` (a fraction) of the budget for heat left from earlier pulses.
+///
+/// The firmware's account integrates the drive level (linear in duty for PWM on a
+/// current-regulated supply; a square-law board counts less, so this bound is safe for both)
+/// and leaks with time constant `heat_tau_ms`: after `t` ms at duty `d` from cold it holds
+/// `d·τ·(1 − e^(−t/τ))`. Infinite when the steady state `d·τ` stays inside the budget.
+pub fn heat_limited_ms(duty: f64, budget_ms: f64, heat_tau_ms: f64, margin: f64) -> f64 {
+    let budget = budget_ms * (1.0 - margin.clamp(0.0, 1.0));
+    let steady = duty * heat_tau_ms;
+    if duty <= 0.0 || steady <= budget {
+        f64::INFINITY
+    } else {
+        -heat_tau_ms * (1.0 - budget / steady).ln()
+    }
+}
+
+/// The board's heat time constant (ms): the scene's override on the emulator, else the
+/// firmware default of docs/architecture.md (1000 ms, the 100 µm wire's cooling constant).
+pub fn heat_tau_ms(target: &Target) -> f64 {
+    target
+        .scene()
+        .and_then(|s| s.board.heat_tau_ms)
+        .map_or(1000.0, f64::from)
 }
 
 /// One pulse to apply and record.
@@ -118,7 +144,7 @@ pub struct PulseRun {
     /// Ground truth (emulator).
     pub truth: Option<PulseTruth>,
     /// Events during the run (interlock trips …).
-    pub events: Vec<String>,
+    pub events: Vec<meshworm_driver::Event>,
 }
 
 /// Applies and records one pulse on `target`.
@@ -200,12 +226,7 @@ pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
             channels_on.push(frame.channels_on);
         }
     }
-    let events = target
-        .board
-        .take_events()
-        .into_iter()
-        .map(|e| format!("{e:?}"))
-        .collect();
+    let events = target.board.take_events();
     let ch = usize::from(spec.channel);
     let truth = target
         .sim
@@ -399,7 +420,7 @@ pub fn pulse_json(run: &PulseRun) -> Value {
         "energy_j": finite(run.energy_total()),
         "peak_coil_c": finite(run.peak_temperature()),
         "other_channels_seen_on": run.other_channels_seen_on(),
-        "events": run.events,
+        "events": summarize_events(&run.events),
     })
 }
 
@@ -472,9 +493,36 @@ pub fn run(ctx: &Context, args: &PulseArgs) -> Result<()> {
         num(run.peak_temperature(), 1),
     ]);
     ctx.out.say(t);
-    for e in &run.events {
+    for e in summarize_events(&run.events) {
         ctx.out.say(format!("event: {e}"));
     }
     ctx.out.say_written();
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn current_to_duty_is_equal_joule_power() {
+        assert_eq!(duty_for_current(0.2, 0.4).unwrap().permille(), 250);
+        assert_eq!(duty_for_current(0.4, 0.4).unwrap(), Duty::FULL);
+        assert!(duty_for_current(0.5, 0.4).is_err());
+        assert!(duty_for_current(0.0, 0.4).is_err());
+        assert!(duty_for_current(f64::NAN, 0.4).is_err());
+    }
+
+    #[test]
+    fn heat_limit_follows_the_leaky_account() {
+        // full duty, τ = 1000 ms, budget 200 ms: 1000·(1 − e^(−t/1000)) = 200 ⇒ t ≈ 223 ms
+        let t = heat_limited_ms(1.0, 200.0, 1000.0, 0.0);
+        assert!((t - 223.1).abs() < 0.5, "{t}");
+        // a duty whose steady state stays inside the budget is never cut
+        assert!(heat_limited_ms(0.1, 200.0, 1000.0, 0.0).is_infinite());
+        assert!(heat_limited_ms(0.0, 200.0, 1000.0, 0.0).is_infinite());
+        // a margin shortens it
+        assert!(heat_limited_ms(1.0, 200.0, 1000.0, 0.1) < t);
+    }
 }

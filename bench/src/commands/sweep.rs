@@ -15,7 +15,9 @@ use serde_json::{Value, json};
 
 use super::Context;
 use super::gait::finite;
-use super::pulse::{PulseRun, PulseSpec, duty_for_current, full_scale_a, run_pulse};
+use super::pulse::{
+    PulseRun, PulseSpec, duty_for_current, full_scale_a, heat_limited_ms, heat_tau_ms, run_pulse,
+};
 use crate::cli::{GlobalArgs, SweepArgs};
 use crate::output::table::num;
 use crate::output::{Chart, Csv, Output, Series, Table};
@@ -23,7 +25,7 @@ use crate::stats;
 use crate::target::{Target, load_scene};
 
 /// Pulse widths tried when none are given (ms); each level keeps those its interlocks allow.
-const DEFAULT_WIDTHS_MS: [u16; 6] = [100, 200, 300, 500, 1000, 2000];
+const DEFAULT_WIDTHS_MS: [u16; 7] = [100, 200, 300, 500, 1000, 1500, 2000];
 
 /// A colour per drive level (blues, reds, greens …), lighter for shorter pulses.
 fn shade(level: usize, index: usize, count: usize) -> (u8, u8, u8) {
@@ -126,7 +128,16 @@ impl SweepResult {
             self.level(lo)?.time_to_target_s,
             self.level(hi)?.time_to_target_s,
         );
-        (a.is_finite() || b.is_finite()).then(|| b < a || (b.is_finite() && !a.is_finite()))
+        Self::better(a, b)
+    }
+
+    /// `Some(b better than a)` for two costs where NaN means "never reached".
+    fn better(a: f64, b: f64) -> Option<bool> {
+        match (a.is_finite(), b.is_finite()) {
+            (false, false) => None,
+            (true, true) => Some(b < a),
+            (a_reached, _) => Some(!a_reached),
+        }
     }
 
     /// Whether the highest drive level spends less energy reaching the target than the lowest.
@@ -136,7 +147,7 @@ impl SweepResult {
             self.level(lo)?.energy_to_target_j,
             self.level(hi)?.energy_to_target_j,
         );
-        (a.is_finite() && b.is_finite()).then_some(b < a)
+        Self::better(a, b)
     }
 
     /// Lowest and highest drive level.
@@ -145,13 +156,25 @@ impl SweepResult {
     }
 }
 
-/// The pulse widths a level allows: max on-time and the I²t budget (duty² · t ≤ budget).
-pub fn allowed_widths(duty: Duty, limits: &Limits, candidates: &[u16]) -> Vec<u16> {
-    let d2 = f64::from(duty.fraction()).powi(2);
+/// The pulse widths a level allows: the max on-time and the I²t budget from cold (see
+/// [`heat_limited_ms`]; `margin` keeps room for heat left from an earlier run).
+pub fn allowed_widths(
+    duty: Duty,
+    limits: &Limits,
+    heat_tau_ms: f64,
+    margin: f64,
+    candidates: &[u16],
+) -> Vec<u16> {
+    let heat = heat_limited_ms(
+        f64::from(duty.fraction()),
+        f64::from(limits.heat_budget_ms),
+        heat_tau_ms,
+        margin,
+    );
     candidates
         .iter()
         .copied()
-        .filter(|&t| t <= limits.max_on_ms && d2 * f64::from(t) <= f64::from(limits.heat_budget_ms))
+        .filter(|&t| t <= limits.max_on_ms && f64::from(t) <= heat)
         .collect()
 }
 
@@ -175,7 +198,15 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
     for &ma in &args.currents_ma {
         let duty = duty_for_current(ma / 1000.0, full)?;
         let widths = if args.pulses_ms.is_empty() {
-            allowed_widths(duty, &limits, &DEFAULT_WIDTHS_MS)
+            // fresh emulated boards start cold; a board keeps a little heat between runs
+            let margin = if probe.is_sim() { 0.02 } else { 0.1 };
+            allowed_widths(
+                duty,
+                &limits,
+                heat_tau_ms(&probe),
+                margin,
+                &DEFAULT_WIDTHS_MS,
+            )
         } else {
             args.pulses_ms.clone()
         };
@@ -311,10 +342,16 @@ pub fn evaluate(
             .filter(|v| v.is_finite())
             .fold(f64::NAN, f64::max)
     };
+    // The target is a fraction of the smallest contraction the levels reach; a level that
+    // barely moves (under 5 % of the best, i.e. no transformation) never reaches it and is left
+    // out of the minimum.
+    let peaks: Vec<f64> = levels_ma.iter().map(|&m| best_peak(m)).collect();
+    let best = peaks.iter().copied().fold(f64::NAN, f64::max);
     let target = fraction
-        * levels_ma
+        * peaks
             .iter()
-            .map(|&m| best_peak(m))
+            .copied()
+            .filter(|&p| p > 0.05 * best)
             .fold(f64::NAN, f64::min);
     let levels = levels_ma
         .iter()

@@ -171,13 +171,21 @@ fn color(i: usize) -> RGBColor {
 /// scientific form outside it ("1e-10"), rounding noise trimmed.
 pub fn axis_label(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
-        return if v == 0.0 { "0".to_string() } else { String::new() };
+        return if v == 0.0 {
+            "0".to_string()
+        } else {
+            String::new()
+        };
     }
     let a = v.abs();
     if (1e-3..1e5).contains(&a) {
         let text = format!("{v:.4}");
         let text = text.trim_end_matches('0').trim_end_matches('.');
-        if text == "-0" { "0".to_string() } else { text.to_string() }
+        if text == "-0" {
+            "0".to_string()
+        } else {
+            text.to_string()
+        }
     } else {
         let text = format!("{v:.1e}");
         text.replace(".0e", "e")

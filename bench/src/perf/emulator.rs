@@ -40,12 +40,28 @@ pub struct RtfRun {
     pub pulses: u32,
 }
 
+/// The fastest of `repeats` runs of [`rtf_once`] (each on a fresh board): the least disturbed
+/// by other processes on a shared machine.
+///
+/// # Errors
+/// As [`rtf_once`].
+pub fn rtf(scene: &Scene, seed: u64, duration: Duration, repeats: u32) -> Result<RtfRun> {
+    let mut best = rtf_once(scene, seed, duration)?;
+    for _ in 1..repeats {
+        let run = rtf_once(scene, seed, duration)?;
+        if run.wall_s < best.wall_s {
+            best = run;
+        }
+    }
+    Ok(best)
+}
+
 /// Runs the short-wave gait of [`gait_for`] on `scene` through the driver over the in-process
 /// link for `duration` of virtual time (the session set-up is not timed) and measures it.
 ///
 /// # Errors
 /// The emulator could not be built, did not answer or refused the gait, or the physics failed.
-pub fn rtf(scene: &Scene, seed: u64, duration: Duration) -> Result<RtfRun> {
+pub fn rtf_once(scene: &Scene, seed: u64, duration: Duration) -> Result<RtfRun> {
     let sim =
         shared(Sim::new(scene, seed).with_context(|| format!("cannot build `{}`", scene.name))?);
     let board = Meshworm::builder()

@@ -340,21 +340,23 @@ fn measure_emulator(options: &Options, errors: &mut BTreeMap<String, String>) ->
     let spans: [(&str, f64); 3] = if options.quick {
         [("paper", 5.0), ("stiff", 2.5), ("worm-100", 1.0)]
     } else {
-        [("paper", 100.0), ("stiff", 25.0), ("worm-100", 10.0)]
+        [("paper", 300.0), ("stiff", 100.0), ("worm-100", 30.0)]
     };
+    let repeats = if options.quick { 1 } else { 3 };
     for (name, span) in spans {
         let result = Scene::builtin(name)
             .map_err(anyhow::Error::from)
-            .and_then(|scene| emulator::rtf(&scene, seed, Duration::from_secs_f64(span)));
+            .and_then(|scene| emulator::rtf(&scene, seed, Duration::from_secs_f64(span), repeats));
         if let Some(r) = record(errors, &format!("emulator.{name}"), result) {
             emulator.scenes.push(r);
         }
     }
     let worm = Scene::builtin("worm-100").context("no built-in `worm-100` scene")?;
-    let scaling_span = if options.quick { 0.5 } else { 5.0 };
+    let scaling_span = if options.quick { 0.5 } else { 30.0 };
     for n in emulator::SEGMENT_COUNTS {
-        let result = emulator::worm_with_segments(&worm, n)
-            .and_then(|scene| emulator::rtf(&scene, seed, Duration::from_secs_f64(scaling_span)));
+        let result = emulator::worm_with_segments(&worm, n).and_then(|scene| {
+            emulator::rtf(&scene, seed, Duration::from_secs_f64(scaling_span), repeats)
+        });
         if let Some(r) = record(errors, &format!("emulator.segments {n}"), result) {
             emulator.scaling.push(r);
         }

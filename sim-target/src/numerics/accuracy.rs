@@ -198,6 +198,7 @@ fn run_traced(
     next_grid += 1;
     let mut gates = vec![0.0; n_seg];
     world.set_step(h, max_dt_k);
+    world.set_fraction_step(None);
     while world.time() < duration - 1e-12 {
         let t = world.time();
         sched.gates_at(t, &mut gates);

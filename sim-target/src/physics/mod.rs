@@ -36,33 +36,50 @@
 //!
 //! # FITTING
 //!
-//! The parameters with no public source were fitted, by hand, against the paper's figures with
-//! the test-only gait schedule ([`schedule`]), in this order; `scenes/paper.toml` states each
-//! value beside its key:
+//! The parameters with no public source were fitted by hand against the paper's figures, with
+//! the test-only gait schedule ([`schedule`]) applied to the World directly (the
+//! firmware-driven checks are the board's `paper_*` tests), in this order; `scenes/paper.toml`
+//! states each value beside its key:
 //!
-//! 1. `coil.wraps = 2`: physics.md's coil geometry (0.65 m of wire, ≈ 690 turns, ≈ 82 Ω)
-//!    has a solid length of 69 mm, the full circumference: a coil wrapped once could not
-//!    contract. Two wraps keep the wire length (and the 82 Ω) with a pitch of 2·d at rest.
-//! 2. `coil.austenite_free_fraction` and `coil.transformation_shear_strain`: chosen so that the
-//!    fully martensitic coil is just slack at the rest radius (free length ≈ 1.02 × the rest
-//!    coil length) and the austenite free length gives a radius change of ≈ 2 mm on a free
-//!    segment (segment-bench).
-//! 3. `mesh.braid_turns` (N) and `mesh.radial_stiffness_n_m`: N sets how much length a radius
-//!    change buys (eq. 2); N and the mesh stiffness were adjusted together until the short-wave
-//!    gait's mean length change δ (max − min of each segment's length per cycle, averaged over
-//!    segments and the last 10 of 20 cycles) came out near the paper's; the braid angle at rest
-//!    is then ≈ 52°, close to the 54.7° of maximum volume a braided sleeve relaxes to.
-//! 4. `ground.contact_stiffness_n_m` / `ground.body_weight_n`: only their ratio (a contact
-//!    compliance length) matters; it decides how evenly nearly-equal segments share the load,
-//!    and so how much the anchors slip. Adjusted until the short-wave speed came out near the
-//!    paper's, then left alone; μ cancels out of the quasi-static translation.
-//! 5. `calibration.duty`: the duty at which a single free segment's f_obj optimum lies inside
-//!    the paper's range (checked by `physics_calibration` test with its own search).
+//! 1. `coil.wraps = 2`: physics.md's coil geometry (0.65 m of wire, ≈ 690 turns, ≈ 82 Ω) has a
+//!    solid length of 69 mm, the whole circumference: a coil wrapped once could not contract.
+//!    Two wraps keep the wire length (and its resistance) with a pitch of 2·d at rest.
+//! 2. `coil.austenite_free_fraction = 0.80`, `coil.transformation_shear_strain = 0.0155`: the
+//!    fully martensitic coil is just slack at the rest radius (free length 1.02 × the rest coil
+//!    length), and the austenitic coil pulls a free segment (segment-bench) in by ≈ 2 mm.
+//! 3. `mesh.radial_stiffness_n_m = 300` (with the coil's ≈ 3000 N/m radial stiffness in
+//!    austenite it sets Δr ≈ 2 mm), `mesh.jam_scale_m = 0.5 mm` (braid jamming: without it the
+//!    segments the tendons shorten collapse — snap-through — as soon as two coils are hot at
+//!    once) and `mesh.braid_turns = 0.64` (N sets how much length a radius change buys, eq. 2):
+//!    N was scanned until the short-wave mean length change δ (max − min of each segment's
+//!    length per cycle, averaged over segments and the last 10 of 20 cycles) came out near the
+//!    paper's: 0.60 → 8.5 mm, 0.64 → 9.9 mm, 0.66 → 10.7 mm.
+//! 4. `ground.contact_stiffness_n_m = 7.4` with `ground.body_weight_n = 0.05` (only the ratio,
+//!    a contact compliance of ≈ 7 mm, matters; μ cancels out of the quasi-static translation):
+//!    it decides how evenly segments of nearly equal radius share the load, and so how much the
+//!    anchors slip. Scanned for the short-wave speed: 7.3 → 3.28, 7.5 → 3.55, 7.7 → 3.71,
+//!    8 → 3.83 mm/s (sensitive: the weighted median switches anchors). Stiffer contact (one
+//!    anchor carries everything) makes the body *faster* than eq. 6 (≈ 2× at 200 N/m): the
+//!    eq. 6 ideal needs all uncontracted segments anchored.
+//! 5. `calibration.duty = 0.32`: the duty at which the optimum of f_obj = (1 − t/2 s)·δ(t) on
+//!    segment-bench lies near the paper's τ (0.25 → 904 ms, 0.32 → 649 ms), checked by the
+//!    `physics_calibration` test with its own grid + golden-section search.
 //!
-//! The speed gap below eq. 6 is not fitted: it comes from segments that have not recovered
-//! their length when the next contraction arrives (the coil still partly austenitic resists
-//! the tendon's induced shortening), and from anchors slipping where the normal load is shared
-//! by segments whose centres move differently.
+//! The speed gap below eq. 6 (14 % at the fitted values; the paper measured 13 %) is not a
+//! factor: it comes out of segments that have not recovered their length when the next
+//! contraction arrives (a coil cools back through Ms–Mf in ≈ 2 s, still partly austenitic it
+//! resists the tendon's induced shortening) and of anchors that slip where the normal load is
+//! shared by segments whose centres move differently.
+//!
+//! # Step control
+//!
+//! `advance` takes outer (mechanics + ground) steps of at most `numerics.max_step_s`, ending
+//! exactly on `until`. Where no coil can transform before `until` (thermal-only, or every
+//! coil outside its active band along the exact linear trajectory), one exact step covers the
+//! whole interval. Inside a coil, the piece up to its band edge is one exact linear step;
+//! inside the band the thermal sub-steps change T by at most `max_temperature_step_k`.
+//! Optionally (`max_fraction_step`, used by worm-100) the outer step adapts to the fastest
+//! transformation, stopping where a coil enters its band.
 
 pub mod ground;
 pub mod hall;
@@ -80,6 +97,9 @@ use ground::Ground;
 use hall::Hall;
 use mechanics::{Mechanics, MechanicsFailure, SegmentModel};
 use thermal::{CoilState, WireModel};
+
+/// Smallest outer step the fraction limit may take (s).
+const MIN_OUTER_STEP_S: f64 = 1e-5;
 
 /// A physics failure; every caller must treat the channels as off.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -269,6 +289,7 @@ pub struct World {
     method: Method,
     max_step: f64,
     max_dt_k: Option<f64>,
+    max_dxi: Option<f64>,
     pwm_switched: Option<f64>,
     xis: Vec<f64>,
     solved_xis: Vec<f64>,
@@ -375,6 +396,7 @@ impl World {
             method: scene.numerics.method.into(),
             max_step: scene.numerics.max_step_s,
             max_dt_k: scene.numerics.max_temperature_step_k,
+            max_dxi: scene.numerics.max_fraction_step,
             pwm_switched: match scene.supply.as_ref().map(|s| s.pwm) {
                 Some(PwmMode::Switched) => Some(scene.board.pwm_hz),
                 _ => None,
@@ -396,6 +418,12 @@ impl World {
     pub fn set_step(&mut self, max_step_s: f64, max_temperature_step_k: Option<f64>) {
         self.max_step = max_step_s;
         self.max_dt_k = max_temperature_step_k;
+    }
+
+    /// Overrides the fraction limit of the outer step (`None`: fixed outer steps of
+    /// `max_step_s`, as the accuracy sweeps use).
+    pub fn set_fraction_step(&mut self, max_fraction_step: Option<f64>) {
+        self.max_dxi = max_fraction_step;
     }
 
     /// Simulated time (s).
@@ -451,10 +479,35 @@ impl World {
             if t1 >= until || until - t1 < 1e-12 * until.max(1.0) {
                 t1 = until;
             } else if self.method == Method::Exponential
-                && self.coils.iter().enumerate().all(|(i, c)| wire.is_quiet(c, until - t0, gates[i]))
+                && self
+                    .coils
+                    .iter()
+                    .enumerate()
+                    .all(|(i, c)| wire.is_quiet(c, until - t0, gates[i]))
             {
                 // Nothing can transform before `until`: the exact linear step covers it all.
                 t1 = until;
+            } else if let Some(dxi) = self.max_dxi {
+                // Limit the outer (mechanics/ground) step by the fastest transformation.
+                let rate = self
+                    .coils
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| wire.fraction_rate(c, gates[i]))
+                    .fold(0.0, f64::max);
+                let mut h = if rate > 0.0 {
+                    (dxi / rate).clamp(MIN_OUTER_STEP_S, self.max_step)
+                } else {
+                    self.max_step
+                };
+                // Stop where a coil enters its transformation band, so the fraction limit
+                // takes over from there.
+                for (i, c) in self.coils.iter().enumerate() {
+                    if let Some(te) = wire.time_to_band(c, h, gates[i]) {
+                        h = h.min(te.max(MIN_OUTER_STEP_S));
+                    }
+                }
+                t1 = (t0 + h).min(until);
             }
             for (i, coil) in self.coils.iter_mut().enumerate() {
                 let duty = gates[i];

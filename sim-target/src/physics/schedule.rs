@@ -65,32 +65,42 @@ impl GaitSchedule {
         })
     }
 
-    /// Fills `gates` with the duties at time `t` (right-continuous).
+    /// Fills `gates` with the duties at time `t` (right-continuous). A pulse longer than a
+    /// slot overlaps the following slots, as in the firmware.
     pub fn gates_at(&self, t: f64, gates: &mut [f64]) {
         let slot_s = self.slot_s();
-        let k_abs = (t / slot_s + 1e-9).floor();
-        let slot = (k_abs as usize) % self.segments.max(1);
-        let in_slot = t - k_abs * slot_s;
-        for (seg, g) in gates.iter_mut().enumerate() {
-            *g = if in_slot < self.pulse_s - 1e-12 && self.contracted(slot, seg) {
-                self.duty
-            } else {
-                0.0
-            };
+        let n = self.segments.max(1);
+        let k_abs = (t / slot_s + 1e-9).floor().max(0.0) as u64;
+        let back = (self.pulse_s / slot_s).ceil() as u64 + 1;
+        for g in gates.iter_mut() {
+            *g = 0.0;
+        }
+        for k in k_abs.saturating_sub(back)..=k_abs {
+            let start = k as f64 * slot_s;
+            if t >= start - 1e-12 && t < start + self.pulse_s - 1e-12 {
+                let slot = (k % n as u64) as usize;
+                for (seg, g) in gates.iter_mut().enumerate() {
+                    if self.contracted(slot, seg) {
+                        *g = self.duty;
+                    }
+                }
+            }
         }
     }
 
-    /// The first switching instant strictly after `t`.
+    /// The first switching instant strictly after `t` (a slot start or a pulse end).
     pub fn next_switch(&self, t: f64) -> f64 {
         let slot_s = self.slot_s();
-        let k = (t / slot_s + 1e-9).floor();
-        let start = k * slot_s;
-        let off = start + self.pulse_s;
-        if t < off - 1e-12 && self.pulse_s < slot_s {
-            off
-        } else {
-            start + slot_s
+        let k_abs = (t / slot_s + 1e-9).floor().max(0.0) as u64;
+        let back = (self.pulse_s / slot_s).ceil() as u64 + 1;
+        let mut next = (k_abs + 1) as f64 * slot_s;
+        for k in k_abs.saturating_sub(back)..=k_abs {
+            let end = k as f64 * slot_s + self.pulse_s;
+            if end > t + 1e-12 && end < next {
+                next = end;
+            }
         }
+        next
     }
 
     /// Runs the schedule on `world` from its current time for `duration_s`, calling

@@ -488,7 +488,8 @@ impl WireModel {
         let t_eq = self.ambient_c + p / self.conductance_w_k;
         let decay = (-lambda * h).exp();
         let t1 = t_eq + (s.temperature_c - t_eq) * decay;
-        let excess = (t_eq - self.ambient_c) * h + (s.temperature_c - t_eq) * (-(-lambda * h).exp_m1()) / lambda;
+        let excess = (t_eq - self.ambient_c) * h
+            + (s.temperature_c - t_eq) * (-(-lambda * h).exp_m1()) / lambda;
         (t1, excess, p)
     }
 
@@ -522,11 +523,31 @@ impl WireModel {
         if !self.is_quiet(s, h, duty) {
             return false;
         }
+        self.exact_linear_step(s, h, duty);
+        true
+    }
+
+    fn exact_linear_step(&self, s: &mut CoilState, h: f64, duty: f64) {
         let (t1, excess, p) = self.linear_solution(s, h, duty);
         s.energy_in_j += p * h;
         s.energy_convected_j += self.conductance_w_k * excess;
         s.temperature_c = t1;
-        true
+    }
+
+    /// Estimated |dξ/dt| now along the branch (the slow manifold for rate kinetics): used to
+    /// limit the outer (mechanics) step.
+    pub fn fraction_rate(&self, s: &CoilState, duty: f64) -> f64 {
+        if self.kinetics.is_none() {
+            return 0.0;
+        }
+        let x = s.branch.xi(&self.hysteron, s.temperature_c);
+        if x.d1 == 0.0 {
+            return 0.0;
+        }
+        let (p, _) = self.power(duty, self.resistance(s.xi));
+        let n = p - self.conductance_w_k * (s.temperature_c - self.ambient_c);
+        let cap = self.heat_capacity_j_k - self.latent_j * x.d1;
+        (x.d1 * n / cap).abs()
     }
 
     /// dT/dt now (for the sub-step count).
@@ -599,21 +620,38 @@ impl WireModel {
         }
         // Event: branch decision at the switching instant.
         self.update_branch(s, duty);
-        if method == Method::Exponential && self.step_quiet(s, span, duty) {
-            counters.steps += 1;
+        let mut t = t0;
+        let mut guard = 0u32;
+        while t < t1 && guard < 4_000_000 {
+            guard += 1;
+            let rem = t1 - t;
+            if method == Method::Exponential {
+                // Outside the active band the linear solution is exact for any step: jump to
+                // the end of the piece, or exactly onto the band edge.
+                if self.step_quiet(s, rem, duty) {
+                    self.finish_step(s, rem, counters);
+                    break;
+                }
+                if let Some(te) = self.time_to_band(s, rem, duty)
+                    && te > 1e-12
+                    && te < rem
+                {
+                    self.exact_linear_step(s, te, duty);
+                    self.finish_step(s, te, counters);
+                    self.update_branch(s, duty);
+                    t += te;
+                    continue;
+                }
+            }
+            let r = self.rate_now(s, duty);
             counters.derivative_evaluations += 1;
-            self.step_mesh(s, span);
-            s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
-            return Ok(());
-        }
-        let r0 = self.rate_now(s, duty);
-        counters.derivative_evaluations += 1;
-        let n = match max_dt_k {
-            Some(k) => ((r0.abs() * span / k).ceil() as u64).clamp(1, 1_000_000),
-            None => 1,
-        };
-        let h = span / n as f64;
-        for i in 0..n {
+            let mut h = match max_dt_k {
+                Some(k) if r != 0.0 => (k / r.abs()).min(rem),
+                _ => rem,
+            };
+            if rem - h < 1e-9 * rem.max(1e-6) {
+                h = rem;
+            }
             match (method, self.kinetics) {
                 (Method::Exponential, Some(PhaseKinetics::Rate)) => {
                     self.step_exp_rate(s, h, duty, counters)
@@ -624,17 +662,51 @@ impl WireModel {
                 }
                 (Method::Rk4, _) => self.step_rk4_algebraic(s, h, duty, counters),
             }
-            counters.steps += 1;
             if !(s.temperature_c.is_finite() && s.xi.is_finite() && s.energy_in_j.is_finite()) {
-                return Err(NonFinite {
-                    time_s: t0 + (i + 1) as f64 * h,
-                });
+                return Err(NonFinite { time_s: t + h });
             }
             self.update_branch(s, duty);
-            self.step_mesh(s, h);
-            s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
+            self.finish_step(s, h, counters);
+            t = if h == rem { t1 } else { t + h };
         }
         Ok(())
+    }
+
+    fn finish_step(&self, s: &mut CoilState, h: f64, counters: &mut Counters) {
+        counters.steps += 1;
+        self.step_mesh(s, h);
+        s.peak_temperature_c = s.peak_temperature_c.max(s.temperature_c);
+    }
+
+    /// Time until the exact linear trajectory (ξ frozen) reaches the active band's edge, if it
+    /// starts outside the band and heads into it within `h`.
+    pub fn time_to_band(&self, s: &CoilState, h: f64, duty: f64) -> Option<f64> {
+        if self.kinetics != Some(PhaseKinetics::Algebraic)
+            || self.hysteron.shape != HysteronShape::Cosine
+        {
+            return None;
+        }
+        let (lo, hi) = match s.branch.direction {
+            Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f),
+            Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s),
+        };
+        let t0 = s.temperature_c;
+        let edge = if t0 <= lo {
+            lo
+        } else if t0 >= hi {
+            hi
+        } else {
+            return None;
+        };
+        let (p, _) = self.power(duty, self.resistance(s.xi));
+        let lambda = self.conductance_w_k / self.heat_capacity_j_k;
+        let t_eq = self.ambient_c + p / self.conductance_w_k;
+        let ratio = (edge - t_eq) / (t0 - t_eq);
+        if !(ratio > 0.0 && ratio < 1.0) {
+            return None;
+        }
+        let te = -ratio.ln() / lambda;
+        (te <= h).then_some(te)
     }
 
     fn step_mesh(&self, s: &mut CoilState, h: f64) {

@@ -1,5 +1,11 @@
 //! Shared helpers of the physics tests: gait figures from the test-only schedule.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(
+    dead_code,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    missing_docs
+)]
 
 use meshworm_sim::physics::{World, schedule::GaitSchedule};
 use meshworm_sim::scene::Scene;
