@@ -152,6 +152,8 @@ fn gait_custom_and_bad_gaits() {
         &["gait", "--cycles", "2", "--settle-cycles", "2"],
     );
     assert!(e.contains("settle"), "{e}");
+    let e = fails(dir.path(), &["gait", "--segments", "7"]);
+    assert!(e.contains("5 segments"), "{e}");
     let e = fails(dir.path(), &["gait", "--mode", "sideways"]);
     assert!(e.contains("sideways"), "{e}");
 }

@@ -50,7 +50,7 @@ pub enum TrialDrive {
     #[default]
     Pulse,
     /// A `ClosedLoopPulse` with an unreachable target and `max_on = τ` (the board's closed-loop
-    /// machinery times the pulse).
+    /// machinery times the pulse). A pulse an interlock ends before `τ` counts as inadmissible.
     ClosedLoop,
 }
 
@@ -254,13 +254,22 @@ impl<T: Transport> Runner<'_, T> {
                 self.board.sleep(tau + spec.observe_after)?;
             }
             TrialDrive::ClosedLoop => {
-                self.board.closed_loop_pulse(&ClosedLoopPulse {
+                let done = self.board.closed_loop_pulse(&ClosedLoopPulse {
                     channel: spec.channel,
                     target_counts: u16::MAX,
                     max_on_ms: tau_ms,
                     duty: spec.duty,
                 })?;
                 self.board.sleep(spec.observe_after)?;
+                // The board runs a closed loop until an interlock (the heat budget) cuts it
+                // rather than refusing it up front: a pulse cut short was not a pulse of τ, so
+                // it counts like a refusal (the ceiling of admissible τ lies below).
+                if done.on_ms.saturating_add(2) < tau_ms {
+                    self.board.unsubscribe()?;
+                    return Err(CalibrationError::Board(Error::Refused(
+                        ErrorCode::LimitExceeded,
+                    )));
+                }
             }
         }
         self.board.unsubscribe()?;

@@ -24,6 +24,8 @@ pub enum SimSetupError {
 /// its timeout elapses on the virtual clock; it never sleeps on the wall clock, so a test of a
 /// 10 s gait runs as fast as the physics computes. Keep a clone of the [`SharedSim`] for
 /// ground truth (gate states, temperatures, firmware counters) — never through the protocol.
+/// Do not call the client while holding that sim's lock (e.g. inside one expression with
+/// `lock_sim(&sim)`): the transport needs the same lock, and would wait forever.
 ///
 /// ```
 /// use std::time::Duration;

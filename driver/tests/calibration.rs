@@ -73,5 +73,35 @@ fn calibration_converges_on_the_paper_scene() {
             .iter()
             .all(|&d| d == 0.0)
     );
-    let _ = TrialDrive::ClosedLoop;
+}
+
+#[test]
+fn closed_loop_trials_find_the_same_optimum() {
+    let scene = Scene::builtin("paper").unwrap();
+    let section = scene.calibration.clone().unwrap();
+    let duty = Duty::from_fraction(section.duty as f32).unwrap();
+    let run = |drive| {
+        let (transport, _sim) = SimTransport::for_scene(&scene, 23).unwrap();
+        let board = Meshworm::builder().transport(transport).open().unwrap();
+        let mut spec = CalibrationSpec::paper(1, duty);
+        spec.drive = drive;
+        steepest_descent(&board, &spec).unwrap()
+    };
+    let open_loop = run(TrialDrive::Pulse);
+    let closed_loop = run(TrialDrive::ClosedLoop);
+    println!(
+        "channel 1: open-loop pulses → {:.0} ms ({} iterations), closed-loop pulses → {:.0} ms ({} iterations, ceiling {:.0} ms)",
+        open_loop.optimum_ms,
+        open_loop.path.len(),
+        closed_loop.optimum_ms,
+        closed_loop.path.len(),
+        closed_loop.ceiling_ms
+    );
+    assert!(open_loop.converged && closed_loop.converged);
+    assert!(
+        (open_loop.optimum_ms - closed_loop.optimum_ms).abs() < 100.0,
+        "both drives time the same pulse: {} vs {}",
+        open_loop.optimum_ms,
+        closed_loop.optimum_ms
+    );
 }

@@ -157,3 +157,81 @@ fn five_thousand_requests_through_a_faulty_link() {
         "seed {seed}"
     );
 }
+
+#[test]
+fn cutting_and_repairing_the_fault_injector_link() {
+    let seed = seed();
+    let (transport, sim) = SimTransport::builtin("pins-only", seed).unwrap();
+    let config = FaultConfig {
+        delay_frame: 0.05,
+        delay: Duration::from_millis(30),
+        ..FaultConfig::default()
+    };
+    let link = FaultyLink::new(transport, config, seed);
+    let faults = link.handle();
+    let board = Meshworm::builder()
+        .transport(link)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .unwrap();
+    let watchdog = Duration::from_millis(u64::from(board.info().limits.watchdog_ms));
+    for _ in 0..100 {
+        board.read_sensor(0).unwrap(); // delayed frames: late replies are stale, retries cover
+    }
+    assert!(faults.stats().frames_delayed > 0);
+
+    // unplugged: the next call fails at once with Disconnected
+    board
+        .pulse(
+            2,
+            Duration::from_millis(1500),
+            Duty::from_permille(150).unwrap(),
+        )
+        .unwrap();
+    let last_frame = lock_sim(&sim).now();
+    faults.cut();
+    assert!(matches!(board.heartbeat(), Err(Error::Disconnected(_))));
+    assert!(
+        matches!(
+            board.reconnect(),
+            Err(meshworm_driver::ConnectError::Transport(_))
+        ),
+        "still cut"
+    );
+    lock_sim(&sim)
+        .advance(watchdog + Duration::from_millis(2))
+        .unwrap();
+    assert!(
+        lock_sim(&sim).gate_duties().iter().all(|&d| d == 0.0),
+        "watchdog: all off"
+    );
+    assert!(lock_sim(&sim).now() - last_frame <= watchdog + Duration::from_millis(2));
+    faults.repair();
+    board.reconnect().unwrap();
+    board.heartbeat().unwrap();
+
+    // silent: sends vanish, time runs on, calls time out; the board's watchdog fires
+    board
+        .pulse(
+            3,
+            Duration::from_millis(1500),
+            Duty::from_permille(150).unwrap(),
+        )
+        .unwrap();
+    faults.cut_with(meshworm_driver::CutMode::Silent);
+    let error = board.heartbeat().unwrap_err();
+    assert!(matches!(error, Error::Timeout { .. }), "{error}");
+    board.sleep(watchdog).unwrap_or(()); // heartbeats vanish too
+    assert!(lock_sim(&sim).gate_duties().iter().all(|&d| d == 0.0));
+    faults.repair();
+    board.heartbeat().unwrap();
+    board.sleep(Duration::from_millis(10)).unwrap();
+    let events = board.take_events();
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, meshworm_driver::Event::WatchdogTripped(_))),
+        "{events:?}"
+    );
+    println!("seed {seed}: {}", faults.stats());
+}

@@ -62,7 +62,7 @@ fn the_watchdog_trips_when_the_host_goes_silent() {
         .pulse(
             0,
             Duration::from_millis(1500),
-            Duty::from_permille(300).unwrap(),
+            Duty::from_permille(150).unwrap(),
         )
         .unwrap();
     // time passes on the board with nothing from the host (no client call, so no heartbeat)

@@ -181,8 +181,8 @@ fn cutting_the_pty_mid_session_reports_disconnected_and_reconnect_works() {
     board
         .pulse(
             0,
-            Duration::from_millis(1800),
-            Duty::from_permille(300).unwrap(),
+            Duration::from_millis(1500),
+            Duty::from_permille(150).unwrap(),
         )
         .unwrap();
     let last_frame = lock_sim(&served.sim).now(); // the board saw our last frame before this

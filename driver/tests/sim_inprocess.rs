@@ -170,7 +170,7 @@ fn closed_loop_pulse_returns_its_done_event() {
             channel: 2,
             target_counts: 1023,
             max_on_ms: 300,
-            duty: Duty::FULL,
+            duty: Duty::from_permille(500).unwrap(), // inside the heat budget for 300 ms
         })
         .unwrap();
     assert_eq!(done.channel, 2);
@@ -223,7 +223,7 @@ fn embedded_hal_facade_drives_channels_and_reads_halls() {
 fn a_board_reset_is_reported_then_reconnect_recovers() {
     let (board, sim) = open("pins-only", 7);
     board
-        .pulse(0, Duration::from_millis(300), Duty::FULL)
+        .pulse(0, Duration::from_millis(150), Duty::FULL)
         .unwrap();
     lock_sim(&sim).reset(ResetCause::BrownOut);
     assert!(duties(&sim).iter().all(|&d| d == 0.0));
@@ -286,8 +286,8 @@ fn the_watchdog_switches_off_when_the_host_stops_calling() {
     board
         .pulse(
             3,
-            Duration::from_millis(1800),
-            Duty::from_permille(300).unwrap(),
+            Duration::from_millis(1500),
+            Duty::from_permille(150).unwrap(),
         )
         .unwrap();
     let last_frame = lock_sim(&sim).now();

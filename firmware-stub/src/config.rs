@@ -95,8 +95,10 @@ impl Config {
     /// cooling time constant `τ_w` ≈ 1000 ms bounds the rise to `(B/τ_w) · I²R/(hA)` for any
     /// request sequence. With the emulator's paper parameters (400 mA, full-drive steady rise
     /// `I²R/(hA)` ≈ 555 K) 200 ms gives ≈ 0.2 · 555 K ≈ 111 K, ≈ 136 °C at 25 °C ambient —
-    /// under the 150 °C wire limit, and the paper's 200 ms pulses every 2.5 s still run. A
-    /// single full-drive pulse from cold is cut at `τ(1 − e^(−t/τ)) = B`, after ≈ 223 ms.
+    /// under the 150 °C wire limit (the rise is over the wire's surroundings: a mesh warmed by
+    /// neighbouring segments takes part of the remaining margin), and the paper's 200 ms pulses
+    /// every 2.5 s still run. A single full-drive pulse from cold is cut at
+    /// `τ(1 − e^(−t/τ)) = B`, after ≈ 223 ms.
     /// A different wire, current or supply needs its own figure.
     ///
     /// `max_on_ms` 2000 ms is not a heat limit (the account is): it lets a low-duty closed

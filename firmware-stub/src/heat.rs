@@ -34,6 +34,9 @@
 //! below `y`, whatever the drive sequence. The firmware keeps `H ≤ B` (the heat budget), hence
 //! **`ΔT ≤ (B/τ_w) · ΔT_full` for any request sequence**, and the long-run average rate is at
 //! most `B/τ`. A single pulse from cold at full duty is cut at `H = τ(1 − aᵏ) = B`.
+//! `ΔT` is the rise over the wire's surroundings with `ΔT_full` at the hot resistance: a mesh
+//! warmed by neighbouring segments, or a resistance rising with temperature, eats into the
+//! margin of a budget chosen from the cold figures.
 //!
 //! Fixed point: `H` in 1/65536 ms (`u32`, Q16), `aᵏ` in Q31 by binary exponentiation.
 

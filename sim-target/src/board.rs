@@ -730,12 +730,12 @@ impl Sim {
         self.stats.max_channels_on = self.stats.max_channels_on.max(on);
     }
 
-    /// Integrates duty² over the interval that ends at `next` (gates constant over it).
+    /// Integrates duty (mean coil power of a PWM-switched current source ∝ duty) over the interval that ends at `next` (gates constant over it).
     fn account_gates(&mut self, next: VirtualTime) {
         let dt = next.ns().saturating_sub(self.now.ns());
         for (ch, &duty) in self.duties.iter().enumerate() {
             if duty > 0.0 {
-                let add = Duration::from_nanos((duty * duty * dt as f64).round() as u64);
+                let add = Duration::from_nanos((duty * dt as f64).round() as u64);
                 self.stats.full_duty_equivalent[ch] += add;
             }
         }

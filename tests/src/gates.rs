@@ -213,7 +213,8 @@ pub fn check(edges: &[GateEdge], end: Duration, bounds: &Bounds) -> Report {
     report
 }
 
-/// Highest value of the leaky I²t account (`dh/dt = duty² − h/τ`, in ms) over all channels.
+/// Highest value of the leaky heat account (`dh/dt = duty − h/τ`, in ms; linear in duty like the
+/// firmware's default `HeatLaw::Linear`: PWM on a current-regulated supply) over all channels.
 pub fn peak_heat(spans: &[Span], end: Duration, tau_ms: f64) -> f64 {
     let mut heat: Vec<(f64, Duration)> = Vec::new(); // (account at instant, instant)
     let mut peak = 0.0f64;
@@ -225,7 +226,7 @@ pub fn peak_heat(spans: &[Span], end: Duration, tau_ms: f64) -> f64 {
         let idle = span.on.saturating_sub(at).as_secs_f64() * 1000.0;
         let h_on = h * (-idle / tau_ms).exp();
         let on_ms = span.length(end).as_secs_f64() * 1000.0;
-        let drive = span.duty * span.duty * tau_ms;
+        let drive = span.duty * tau_ms;
         let h_off = drive + (h_on - drive) * (-on_ms / tau_ms).exp();
         peak = peak.max(h_off);
         heat[span.channel] = (h_off, span.off.unwrap_or(end));

@@ -67,6 +67,15 @@ impl GaitSpec {
         if segments == 0 || segments > channels {
             bail!("--segments {segments}: the board has {channels} channels");
         }
+        if let Some(scene) = target.scene()
+            && segments > scene.segments()
+        {
+            bail!(
+                "--segments {segments}: scene `{}` has {} segments",
+                scene.name,
+                scene.segments()
+            );
+        }
         let segments = u8::try_from(segments).context("more than 255 segments")?;
         if waves == 0
             || wave_length == 0

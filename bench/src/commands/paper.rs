@@ -80,7 +80,10 @@ fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpe
 
 /// Interlock trips (heat budget, max on-time …) during a gait.
 fn trips(run: &GaitRun) -> usize {
-    run.events.iter().filter(|e| matches!(e, meshworm_driver::Event::SafetyTrip(_))).count()
+    run.events
+        .iter()
+        .filter(|e| matches!(e, meshworm_driver::Event::SafetyTrip(_)))
+        .count()
 }
 
 fn segments_of(target: &Target) -> Result<u8> {

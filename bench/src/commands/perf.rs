@@ -120,6 +120,7 @@ fn print_report(ctx: &Context, report: &Report) {
         .chain(&l.pty)
         .chain(&l.pty_fast_server)
         .chain(&l.pty_echo)
+        .chain(&l.pty_fast_server_echo)
     {
         t.row(&[
             r.link.clone(),
@@ -221,7 +222,7 @@ fn print_report(ctx: &Context, report: &Report) {
 
     let h = report.headline();
     let mut t = Table::new(&["figure", "value", "goal"]);
-    let rows: [(&str, String, &str); 13] = [
+    let rows: [(&str, String, &str); 14] = [
         (
             "PTY / raw echo round-trip rate",
             opt(h.pty_echo_ratio, 3),
@@ -245,6 +246,11 @@ fn print_report(ctx: &Context, report: &Report) {
         ("RTF paper", opt(h.rtf_paper, 0), "≥ 10000"),
         ("RTF stiff", opt(h.rtf_stiff, 0), ""),
         ("RTF worm-100", opt(h.rtf_worm100, 0), "≥ 500"),
+        (
+            "wall time ∝ segments^p, fitted p",
+            opt(h.segment_cost_exponent, 2),
+            "≈ 1",
+        ),
         (
             "cost per segment, 200 / 5",
             opt(h.segment_cost_200_over_5, 2),

@@ -231,101 +231,135 @@ fn with_pty_server<R>(
     })
 }
 
-/// Driver (`SerialTransport`) ↔ the sim's PTY server, unpaced, wall-clock rate, with the
-/// server's virtual time running `speed` × the wall clock (1 = `meshworm-sim serve`'s
-/// default; a higher speed shortens the wait for the firmware's next 1 ms tick).
+/// Driver (`SerialTransport`) ↔ the sim's PTY server (unpaced: no baud) against the raw PTY
+/// echo of the same frame sizes, measured *interleaved* in `blocks` alternating blocks so that
+/// both see the same machine load. The server's virtual time runs `speed` × the wall clock
+/// (1 = `meshworm-sim serve`'s default; a higher speed shortens the wait for the firmware's
+/// next 1 ms tick). Returns the driver rows and the echo rows.
 ///
 /// # Errors
-/// No PTY, or the emulator did not answer.
-pub fn pty(scene: &Scene, seed: u64, count: u64, speed: f64) -> Result<Vec<RoundTrips>> {
+/// No PTY, the emulator did not answer, or the echo stalled.
+pub fn pty_against_echo(
+    scene: &Scene,
+    seed: u64,
+    count: u64,
+    speed: f64,
+    blocks: u64,
+) -> Result<(Vec<RoundTrips>, Vec<RoundTrips>)> {
     let link = if speed == 1.0 {
         "pty".to_string()
     } else {
         format!("pty (server {speed}x)")
     };
+    let echo_link = if speed == 1.0 {
+        "pty-echo".to_string()
+    } else {
+        format!("pty-echo (paired with {speed}x)")
+    };
     with_pty_server(scene, seed, None, speed, |path| {
         let transport = SerialTransport::open(path, PACED_BAUD)
             .map_err(|e| anyhow!("cannot open {path}: {e}"))?;
         let board = open(transport)?;
-        let mut out = Vec::new();
+        let mut driver_rows = Vec::new();
+        let mut echo_rows = Vec::new();
+        let blocks = blocks.max(1);
+        let per_block = (count / blocks).max(1);
         for (name, request) in exchanges() {
-            let (wall, _, req, rep) = time_exchange(&board, &request, count)?;
-            out.push(round_trips(&link, name, count, wall, req, rep));
+            // the frame sizes of this exchange, from a short untimed run
+            let (_, _, req, rep) = time_exchange(&board, &request, 20)?;
+            let mut echo = Echo::open(req.round() as usize, rep.round() as usize)?;
+            echo.time(per_block.min(20))?;
+            let (mut driver_wall, mut echo_wall) = (Duration::ZERO, Duration::ZERO);
+            let (mut req_sum, mut rep_sum) = (0.0, 0.0);
+            for _ in 0..blocks {
+                let (wall, _, req, rep) = time_exchange(&board, &request, per_block)?;
+                driver_wall += wall;
+                req_sum += req;
+                rep_sum += rep;
+                echo_wall += echo.time(per_block)?;
+            }
+            let n = per_block * blocks;
+            let (req, rep) = (req_sum / blocks as f64, rep_sum / blocks as f64);
+            driver_rows.push(round_trips(&link, name, n, driver_wall, req, rep));
+            echo_rows.push(round_trips(
+                &echo_link,
+                name,
+                n,
+                echo_wall,
+                echo.request.len() as f64,
+                echo.reply_len as f64,
+            ));
         }
-        Ok(out)
+        Ok((driver_rows, echo_rows))
     })
 }
 
-/// The raw PTY echo: `TTYPort::pair()`, a thread on the master answering every
-/// `request_bytes`-byte frame with a `reply_bytes`-byte frame, round trips timed on the slave
-/// (opened by path with `serialport`, as the driver opens it).
-///
-/// # Errors
-/// No PTY, or the echo stalled.
-pub fn pty_echo(
-    exchange: &str,
-    request_bytes: usize,
-    reply_bytes: usize,
-    count: u64,
-) -> Result<RoundTrips> {
-    let (mut master, slave) = TTYPort::pair().context("cannot create a pseudo-terminal")?;
-    let path = slave.name().context("the pseudo-terminal has no path")?;
-    let mut host = serialport::new(&path, PACED_BAUD)
-        .timeout(Duration::from_millis(500))
-        .open()
-        .with_context(|| format!("cannot open {path}"))?;
-    master
-        .set_timeout(Duration::from_millis(20))
-        .context("pty timeout")?;
-    let request = frame_of(request_bytes);
-    let reply = frame_of(reply_bytes);
-    let stop = AtomicBool::new(false);
-    let result = std::thread::scope(|scope| {
-        let echo = scope.spawn(|| echo_loop(&mut master, &reply, &stop));
-        let timed = (|| -> Result<Duration> {
-            let mut buf = [0u8; 256];
-            let mut one = || -> Result<()> {
-                host.write_all(&request).context("echo write")?;
-                let mut got = 0;
-                loop {
-                    let n = match host.read(&mut buf) {
-                        Ok(n) => n,
-                        Err(e) if e.kind() == ErrorKind::Interrupted => 0,
-                        Err(e) => bail!("echo read: {e}"),
-                    };
-                    got += n;
-                    if buf[..n].contains(&0) {
-                        break;
-                    }
-                    if n == 0 && got == 0 {
-                        bail!("echo stalled");
-                    }
+/// The raw PTY echo: `TTYPort::pair()`, a thread on the master answering every request-sized
+/// frame with a reply-sized frame; round trips are timed on the slave, opened by path with
+/// `serialport` as the driver opens it.
+struct Echo {
+    host: Box<dyn SerialPort>,
+    request: Vec<u8>,
+    reply_len: usize,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    // kept open so the master never sees EIO
+    _slave: TTYPort,
+}
+
+impl Echo {
+    fn open(request_bytes: usize, reply_bytes: usize) -> Result<Echo> {
+        let (mut master, slave) = TTYPort::pair().context("cannot create a pseudo-terminal")?;
+        let path = slave.name().context("the pseudo-terminal has no path")?;
+        let host = serialport::new(&path, PACED_BAUD)
+            .timeout(Duration::from_millis(500))
+            .open()
+            .with_context(|| format!("cannot open {path}"))?;
+        master
+            .set_timeout(Duration::from_millis(20))
+            .context("pty timeout")?;
+        let reply = frame_of(reply_bytes);
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread_stop = Arc::clone(&stop);
+        let thread = std::thread::spawn(move || echo_loop(&mut master, &reply, &thread_stop));
+        Ok(Echo {
+            host,
+            request: frame_of(request_bytes),
+            reply_len: reply_bytes.max(1),
+            stop,
+            thread: Some(thread),
+            _slave: slave,
+        })
+    }
+
+    /// Times `count` round trips.
+    fn time(&mut self, count: u64) -> Result<Duration> {
+        let mut buf = [0u8; 256];
+        let start = Instant::now();
+        for _ in 0..count {
+            self.host.write_all(&self.request).context("echo write")?;
+            loop {
+                let n = match self.host.read(&mut buf) {
+                    Ok(n) => n,
+                    Err(e) if e.kind() == ErrorKind::Interrupted => 0,
+                    Err(e) => bail!("echo read: {e}"),
+                };
+                if buf[..n].contains(&0) {
+                    break;
                 }
-                Ok(())
-            };
-            for _ in 0..count.min(20) {
-                one()?;
             }
-            let wall = Instant::now();
-            for _ in 0..count {
-                one()?;
-            }
-            Ok(wall.elapsed())
-        })();
-        stop.store(true, Ordering::Relaxed);
-        let _ = echo.join();
-        timed
-    });
-    drop(slave);
-    let wall = result?;
-    Ok(round_trips(
-        "pty-echo",
-        exchange,
-        count,
-        wall,
-        request_bytes as f64,
-        reply_bytes as f64,
-    ))
+        }
+        Ok(start.elapsed())
+    }
+}
+
+impl Drop for Echo {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
 }
 
 /// `len` bytes of non-zero filler ending in the `0x00` delimiter.

@@ -60,8 +60,10 @@ pub struct Link {
     /// The same with the server's virtual time at 100 × the wall clock (diagnostic: the
     /// firmware's 1 ms tick is then 10 µs of wall time).
     pub pty_fast_server: Vec<RoundTrips>,
-    /// Raw PTY echo of the same frame sizes.
+    /// Raw PTY echo of the same frame sizes, interleaved with `pty`.
     pub pty_echo: Vec<RoundTrips>,
+    /// Raw PTY echo interleaved with `pty_fast_server`.
+    pub pty_fast_server_echo: Vec<RoundTrips>,
     /// Latency on a paced 115200-baud line against the wire time of the two frames.
     pub paced: Vec<PacedLatency>,
 }
@@ -137,6 +139,8 @@ pub struct Headline {
     pub rtf_worm100: Option<f64>,
     /// Wall µs per simulated second and segment at 200 over that at 5 segments (1 = linear).
     pub segment_cost_200_over_5: Option<f64>,
+    /// Exponent p of a least-squares fit wall time ∝ segmentsᵖ over the table (1 = linear).
+    pub segment_cost_exponent: Option<f64>,
     /// Default method's run time to 1e-6 relative error over RK4's (goal ≤ 0.1).
     pub stiff_default_over_rk4_time: Option<f64>,
     /// Firmware state of the 8-channel board build (bytes, this host).
@@ -153,6 +157,25 @@ fn heartbeat(rows: &[RoundTrips]) -> Option<&RoundTrips> {
     rows.iter().find(|r| r.exchange.starts_with("Heartbeat"))
 }
 
+/// Least-squares slope of ln(wall per simulated s) against ln(segments).
+fn scaling_exponent(runs: &[RtfRun]) -> Option<f64> {
+    let points: Vec<(f64, f64)> = runs
+        .iter()
+        .filter(|r| r.segments > 0 && r.rtf > 0.0)
+        .map(|r| ((r.segments as f64).ln(), (1.0 / r.rtf).ln()))
+        .collect();
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (mx, my) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let sxx: f64 = points.iter().map(|(x, _)| (x - mx) * (x - mx)).sum();
+    let sxy: f64 = points.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
 fn rtf_of(runs: &[RtfRun], scene: &str) -> Option<f64> {
     runs.iter().find(|r| r.scene == scene).map(|r| r.rtf)
 }
@@ -163,6 +186,7 @@ impl Report {
         let pty = heartbeat(&self.link.pty).map(|r| r.per_second);
         let echo = heartbeat(&self.link.pty_echo).map(|r| r.per_second);
         let fast = heartbeat(&self.link.pty_fast_server).map(|r| r.per_second);
+        let fast_echo = heartbeat(&self.link.pty_fast_server_echo).map(|r| r.per_second);
         let worst = |prefix: &str| {
             self.link
                 .paced
@@ -181,7 +205,7 @@ impl Report {
         let ratio = |v: Vec<f64>| (!v.is_empty()).then(|| protocol::geometric_mean(v));
         Headline {
             pty_echo_ratio: pty.zip(echo).map(|(p, e)| p / e.max(1e-9)),
-            pty_fast_server_echo_ratio: fast.zip(echo).map(|(p, e)| p / e.max(1e-9)),
+            pty_fast_server_echo_ratio: fast.zip(fast_echo).map(|(p, e)| p / e.max(1e-9)),
             pty_round_trips_per_s: pty,
             pty_echo_round_trips_per_s: echo,
             in_process_round_trips_per_s: heartbeat(&self.link.in_process).map(|r| r.per_second),
@@ -191,6 +215,7 @@ impl Report {
             rtf_stiff: rtf_of(&self.emulator.scenes, "stiff"),
             rtf_worm100: rtf_of(&self.emulator.scenes, "worm-100"),
             segment_cost_200_over_5: cost(200).zip(cost(5)).map(|(a, b)| a / b.max(1e-12)),
+            segment_cost_exponent: scaling_exponent(&self.emulator.scaling),
             stiff_default_over_rk4_time: self
                 .numerics
                 .as_ref()
@@ -298,27 +323,16 @@ fn measure_link(options: &Options, paper: &Scene, errors: &mut BTreeMap<String, 
         .unwrap_or_default(),
         ..Link::default()
     };
-    link.pty = record(errors, "link.pty", link::pty(paper, seed, count, 1.0)).unwrap_or_default();
-    link.pty_fast_server = record(
-        errors,
-        "link.pty_fast_server",
-        link::pty(paper, seed, count, 100.0),
-    )
-    .unwrap_or_default();
-    // the echo uses the frame sizes the driver exchanged (or the in-process ones)
-    let sizes: Vec<(String, f64, f64)> = if link.pty.is_empty() {
-        &link.in_process
-    } else {
-        &link.pty
+    let blocks = if options.quick { 2 } else { 10 };
+    let paired = link::pty_against_echo(paper, seed, count, 1.0, blocks);
+    if let Some((pty, echo)) = record(errors, "link.pty", paired) {
+        link.pty = pty;
+        link.pty_echo = echo;
     }
-    .iter()
-    .map(|r| (r.exchange.clone(), r.request_bytes, r.reply_bytes))
-    .collect();
-    for (exchange, req, rep) in sizes {
-        let echo = link::pty_echo(&exchange, req.round() as usize, rep.round() as usize, count);
-        if let Some(r) = record(errors, &format!("link.pty_echo {exchange}"), echo) {
-            link.pty_echo.push(r);
-        }
+    let paired = link::pty_against_echo(paper, seed, count, 100.0, blocks);
+    if let Some((pty, echo)) = record(errors, "link.pty_fast_server", paired) {
+        link.pty_fast_server = pty;
+        link.pty_fast_server_echo = echo;
     }
     let paced = link::paced_in_process(paper, seed, paced_count);
     if let Some(p) = record(errors, "link.paced_in_process", paced) {
