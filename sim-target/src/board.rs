@@ -205,7 +205,7 @@ pub struct GateStats {
     pub max_channels_on: usize,
     /// On-edges per channel.
     pub pulses: Vec<u32>,
-    /// ∫ duty² dt per channel: full-duty-equivalent on-time.
+    /// ∫ duty dt per channel: full-duty-equivalent on-time (mean power ∝ duty under PWM).
     pub full_duty_equivalent: Vec<Duration>,
 }
 

@@ -232,8 +232,9 @@ fn with_pty_server<R>(
 }
 
 /// Driver (`SerialTransport`) ↔ the sim's PTY server (unpaced: no baud) against the raw PTY
-/// echo of the same frame sizes, measured *interleaved* in `blocks` alternating blocks so that
-/// both see the same machine load. The server's virtual time runs `speed` × the wall clock
+/// echo of the same frame sizes, measured *interleaved* in `blocks` alternating blocks of
+/// `count / blocks` round trips so that both see the same machine load; each side's rate is
+/// that of its fastest block (the least disturbed by other processes). The server's virtual time runs `speed` × the wall clock
 /// (1 = `meshworm-sim serve`'s default; a higher speed shortens the wait for the firmware's
 /// next 1 ms tick). Returns the driver rows and the echo rows.
 ///
@@ -269,16 +270,17 @@ pub fn pty_against_echo(
             let (_, _, req, rep) = time_exchange(&board, &request, 20)?;
             let mut echo = Echo::open(req.round() as usize, rep.round() as usize)?;
             echo.time(per_block.min(20))?;
-            let (mut driver_wall, mut echo_wall) = (Duration::ZERO, Duration::ZERO);
+            // the least-disturbed block of each side (minimum wall time) is what is compared
+            let (mut driver_wall, mut echo_wall) = (Duration::MAX, Duration::MAX);
             let (mut req_sum, mut rep_sum) = (0.0, 0.0);
             for _ in 0..blocks {
                 let (wall, _, req, rep) = time_exchange(&board, &request, per_block)?;
-                driver_wall += wall;
+                driver_wall = driver_wall.min(wall);
                 req_sum += req;
                 rep_sum += rep;
-                echo_wall += echo.time(per_block)?;
+                echo_wall = echo_wall.min(echo.time(per_block)?);
             }
-            let n = per_block * blocks;
+            let n = per_block;
             let (req, rep) = (req_sum / blocks as f64, rep_sum / blocks as f64);
             driver_rows.push(round_trips(&link, name, n, driver_wall, req, rep));
             echo_rows.push(round_trips(
