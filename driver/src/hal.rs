@@ -51,7 +51,7 @@ impl embedded_hal::digital::Error for RemoteError {
 ///
 /// `set_high` asks for the longest pulse the board's limits allow at its `max_duty`: the
 /// board's `max_on_ms`, shortened to what the I²t heat budget allows from a cold channel
-/// (`heat_budget_ms / duty²`), because the firmware refuses a start whose predicted heat would
+/// (`heat_budget_ms / duty`, the firmware's heat account being linear in duty), because the firmware refuses a start whose predicted heat would
 /// pass the budget. The board's interlocks — max on-time, heat budget, cool-down, channel
 /// budget — still apply (a still-warm channel may be refused with `LimitExceeded`), and the
 /// channel goes off by itself at the end of the pulse. `set_low` switches it off now.
@@ -81,7 +81,7 @@ impl<T: Transport> OutputPin for RemoteChannel<T> {
         let limits = self.board.limits();
         let duty = f64::from(limits.max_duty.fraction());
         let heat_ms = if duty > 0.0 {
-            f64::from(limits.heat_budget_ms) / (duty * duty)
+            f64::from(limits.heat_budget_ms) / duty
         } else {
             f64::MAX
         };

@@ -289,7 +289,8 @@ pub struct Limits {
     /// Longest on-time of one pulse, milliseconds (any duty).
     pub max_on_ms: u16,
     /// Heat budget per channel, in full-duty-equivalent milliseconds: the firmware integrates
-    /// `duty² · dt` per channel, leaking with the board's heat time constant (an I²t
+    /// the applied `duty · dt` per channel (mean coil power of a PWM-switched current source is
+    /// proportional to duty), leaking with the board's heat time constant (an I²t-style
     /// interlock); a channel whose account would pass this budget is refused or cut.
     pub heat_budget_ms: u16,
     /// Shortest off-time between two pulses on one channel, milliseconds.
