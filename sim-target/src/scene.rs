@@ -456,7 +456,8 @@ pub struct NumericsSpec {
     /// Largest temperature change of one thermal sub-step (K); `None` = no sub-stepping.
     pub max_temperature_step_k: Option<f64>,
     /// Largest change of any martensite fraction over one outer (mechanics and ground) step;
-    /// `None` = fixed outer steps of `max_step_s`. Thermal sub-steps are limited separately.
+    /// `None` (or 1, which cannot bind; a child scene uses it to switch off an inherited limit)
+    /// = fixed outer steps of `max_step_s`. Thermal sub-steps are limited separately.
     pub max_fraction_step: Option<f64>,
     /// Newton tolerance of the mechanics (relative to the tendon length).
     pub newton_tolerance: f64,

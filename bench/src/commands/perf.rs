@@ -190,34 +190,57 @@ fn print_report(ctx: &Context, report: &Report) {
     if let Some(n) = &report.numerics {
         let mut t = Table::new(&[
             "method",
-            "max step s",
-            "max ΔT K",
-            "rel. error",
+            "step s",
+            "L2 error",
+            "L∞ error",
             "time s",
             "steps",
             "f evals",
         ]);
         for p in &n.points {
+            let err = |e: f64| {
+                if p.failed {
+                    "failed".to_string()
+                } else {
+                    format!("{e:.2e}")
+                }
+            };
             t.row(&[
                 p.method.clone(),
-                format!("{:.1e}", p.max_step_s),
-                p.max_temperature_step_k
-                    .map_or_else(|| "–".into(), |k| format!("{k}")),
-                if p.failed {
-                    "failed".into()
-                } else {
-                    format!("{:.2e}", p.error)
-                },
+                format!("{:.1e}", p.step_s),
+                err(p.error),
+                err(p.linf_error),
                 num(p.time_s, 4),
                 p.steps.to_string(),
                 p.derivative_evaluations.to_string(),
             ]);
         }
         ctx.out.say(format!(
-            "\nnumerics: scene {} over {} s, references agree to {:.1e}",
-            n.scene, n.span_s, n.reference_agreement
+            "\nnumerics (sim's numerics::accuracy): scene {} over {} s, reference {} (references agree to {:.1e})",
+            n.scene, n.span_s, n.reference, n.reference_agreement
         ));
         ctx.out.say(t);
+        if let Some(sub) = &n.substepped {
+            let mut t = Table::new(&["method", "step s", "rel. error", "time s", "steps"]);
+            for p in &sub.points {
+                t.row(&[
+                    p.method.clone(),
+                    format!("{:.1e}", p.step_s),
+                    if p.failed {
+                        "failed".to_string()
+                    } else {
+                        format!("{:.2e}", p.error)
+                    },
+                    num(p.time_s, 4),
+                    p.steps.to_string(),
+                ]);
+            }
+            ctx.out.say(format!(
+                "default with its ΔT ≤ 1 K·h/1 ms sub-steps (physics::World directly), reference at {:.0e} s (RK4 agrees to {:.1e})",
+                sub.reference_step_s, sub.reference_agreement
+            ));
+            ctx.out.say(t);
+        }
     }
 
     let h = report.headline();

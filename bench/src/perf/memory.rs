@@ -11,7 +11,7 @@ use meshworm_sim::board::{Adc, Gate};
 use serde::{Deserialize, Serialize};
 
 /// How often the child's status is read.
-const POLL: Duration = Duration::from_millis(5);
+const POLL: Duration = Duration::from_millis(1);
 
 /// Peak memory of one child run.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -141,8 +141,16 @@ pub struct Headline {
     pub segment_cost_200_over_5: Option<f64>,
     /// Exponent p of a least-squares fit wall time ∝ segmentsᵖ over the table (1 = linear).
     pub segment_cost_exponent: Option<f64>,
-    /// Default method's run time to 1e-6 relative error over RK4's (goal ≤ 0.1).
+    /// Default method's run time to 1e-6 relative error over RK4's (goal ≤ 0.1): from the sim's
+    /// `numerics::accuracy` sweep when the default reaches 1e-6 there, else from the sub-stepped
+    /// sweep (the default as the scenes configure it).
     pub stiff_default_over_rk4_time: Option<f64>,
+    /// The ratio from the sim's sweep alone (`null`: the default never reached 1e-6 there).
+    pub stiff_default_over_rk4_time_sim_sweep: Option<f64>,
+    /// The ratio with the default's thermal sub-steps (through `physics::World`).
+    pub stiff_default_substepped_over_rk4_time: Option<f64>,
+    /// Smallest L2 error the default reached in the sim's sweep.
+    pub stiff_default_min_error_sim_sweep: Option<f64>,
     /// Firmware state of the 8-channel board build (bytes, this host).
     pub firmware_state_bytes: Option<usize>,
     /// Peak RSS of `meshworm-bench paper` (KiB).
@@ -216,10 +224,23 @@ impl Report {
             rtf_worm100: rtf_of(&self.emulator.scenes, "worm-100"),
             segment_cost_200_over_5: cost(200).zip(cost(5)).map(|(a, b)| a / b.max(1e-12)),
             segment_cost_exponent: scaling_exponent(&self.emulator.scaling),
-            stiff_default_over_rk4_time: self
+            stiff_default_over_rk4_time: self.numerics.as_ref().and_then(|n| {
+                n.default_over_rk4_time
+                    .or_else(|| n.substepped.as_ref().and_then(|s| s.default_over_rk4_time))
+            }),
+            stiff_default_over_rk4_time_sim_sweep: self
                 .numerics
                 .as_ref()
                 .and_then(|n| n.default_over_rk4_time),
+            stiff_default_substepped_over_rk4_time: self
+                .numerics
+                .as_ref()
+                .and_then(|n| n.substepped.as_ref())
+                .and_then(|s| s.default_over_rk4_time),
+            stiff_default_min_error_sim_sweep: self
+                .numerics
+                .as_ref()
+                .and_then(|n| n.default_min_error),
             firmware_state_bytes: self.memory.firmware.as_ref().map(|f| f.channels_8),
             paper_peak_rss_kib: self.memory.paper.as_ref().map(|p| p.peak_kib),
             protocol_encode_ratio: ratio(self.protocol.iter().map(|k| k.encode_ratio).collect()),
@@ -283,6 +304,11 @@ pub fn run(options: &Options, note: &dyn Fn(&str)) -> Result<Report> {
     if options.runs("numerics") && !options.skip_numerics {
         note("numerics: work-precision on the stiff scene, default method vs RK4");
         numerics = record(&mut errors, "numerics", numerics::measure(quick));
+        let substepped = numerics::measure_substepped(quick);
+        let substepped = record(&mut errors, "numerics.substepped", substepped);
+        if let Some(n) = numerics.as_mut() {
+            n.substepped = substepped;
+        }
     }
     let mut memory = Memory {
         firmware: Some(memory::firmware_state()),

@@ -1,49 +1,61 @@
 //! Numerics: work-precision of the default integrator against fixed-step RK4 on the stiff
-//! scene, and the default method's run time to reach a relative time-series error of 1e-6
-//! against RK4's run time for the same error (interpolated on the log-log curve).
+//! scene, from the sim's error-against-run-time machinery
+//! ([`meshworm_sim::numerics::accuracy`]), and the default method's run time to reach a
+//! relative time-series error of 1e-6 against RK4's run time for the same error (interpolated
+//! on the log-log curve).
 //!
-//! The sim's own error-against-run-time report (`meshworm_sim::numerics::accuracy`) is not
-//! written yet, so this module drives the physics [`World`] directly through its public API:
-//! the short-wave gait's switching schedule on the stiff scene, sampled on a 1 kHz output grid,
-//! each method swept over its step settings, every run timed (minimum of the repeats, set-up
-//! excluded) and compared with a reference run of the default method at a very small step,
-//! checked against an RK4 run at the same small step (two references agreeing).
-
-use std::time::Instant;
+//! The drive, the reference (the exponential method at 10 µs, checked against RK4 at 10 µs)
+//! and the error measures are the sim's: the time-series error used here is its L2 error (RMS
+//! over a 1 kHz grid of temperature / 100 K, martensite fraction, segment length / 10 mm and
+//! body position / 10 mm; the largest over the kinds); wall time is the minimum over repeats,
+//! world construction excluded.
 
 use anyhow::{Context as _, Result, bail};
 use meshworm_sim::numerics::Method;
-use meshworm_sim::physics::World;
+use meshworm_sim::numerics::accuracy::{AccuracyRow, SweepSpec, run_sweep_spec};
 use meshworm_sim::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 /// The error at which run times are compared.
 pub const TARGET_ERROR: f64 = 1e-6;
 
-/// Output grid step (s): 1 kHz.
-const GRID_S: f64 = 1e-3;
-
 /// One point of a work-precision curve.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct WorkPoint {
     /// Method name.
     pub method: String,
-    /// Largest step (s).
-    pub max_step_s: f64,
-    /// Largest temperature change per thermal sub-step (K), if sub-stepping.
-    pub max_temperature_step_k: Option<f64>,
-    /// Relative time-series error (RMS over the grid, normalised per variable, worst variable).
+    /// Fixed step (s).
+    pub step_s: f64,
+    /// Relative time-series (L2) error, the largest over variable kinds.
     pub error: f64,
+    /// Largest L∞ error over variable kinds.
+    pub linf_error: f64,
     /// Wall time of the run (s, minimum of the repeats).
     pub time_s: f64,
-    /// Thermal sub-steps.
+    /// Thermal steps (summed over segments).
     pub steps: u64,
     /// Derivative evaluations.
     pub derivative_evaluations: u64,
-    /// Mechanics solves.
-    pub mechanics_solves: u64,
+    /// Factorisations of the mechanics' bordered system.
+    pub factorisations: u64,
     /// Whether the run failed (non-finite state, domain, no convergence): error is then ∞.
     pub failed: bool,
+}
+
+impl WorkPoint {
+    fn from_row(row: &AccuracyRow) -> WorkPoint {
+        WorkPoint {
+            method: row.method.to_string(),
+            step_s: row.step_s,
+            error: row.l2_error,
+            linf_error: row.linf_error,
+            time_s: row.wall_time_s,
+            steps: row.steps,
+            derivative_evaluations: row.derivative_evaluations,
+            factorisations: row.factorisations,
+            failed: !row.stable,
+        }
+    }
 }
 
 /// The numerics summary.
@@ -53,7 +65,9 @@ pub struct Numerics {
     pub scene: String,
     /// Simulated span (s).
     pub span_s: f64,
-    /// Relative difference of the two references (default method vs RK4 at the smallest step).
+    /// The reference the sim used (`exp@10us` or `exact`).
+    pub reference: String,
+    /// Largest normalised L∞ disagreement of the sim's two references.
     pub reference_agreement: f64,
     /// Every run.
     pub points: Vec<WorkPoint>,
@@ -65,112 +79,10 @@ pub struct Numerics {
     pub default_over_rk4_time: Option<f64>,
     /// Whether either time was extrapolated beyond the measured errors.
     pub extrapolated: bool,
-}
-
-/// The gate switching instants of the short-wave gait on `segments` segments (2.5 s period,
-/// 200 ms pulses at full duty): `(time, channel, duty)` sorted by time, within `span`.
-fn schedule(segments: usize, span_s: f64) -> Vec<(f64, usize, f64)> {
-    let period = 2.5;
-    let slot = period / segments.max(1) as f64;
-    let mut edges = Vec::new();
-    let mut cycle = 0.0;
-    while cycle < span_s {
-        for ch in 0..segments {
-            let on = cycle + ch as f64 * slot;
-            if on < span_s {
-                edges.push((on, ch, 1.0));
-                edges.push(((on + 0.2).min(span_s), ch, 0.0));
-            }
-        }
-        cycle += period;
-    }
-    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
-    edges
-}
-
-/// The sampled trajectory: per grid instant, per segment `[T, ξ, l]`.
-type Series = Vec<Vec<[f64; 3]>>;
-
-/// Runs one configuration; returns the trajectory, the wall time (stepping only) and the world.
-fn run_once(
-    scene: &Scene,
-    method: Method,
-    max_step_s: f64,
-    dt_k: Option<f64>,
-    span_s: f64,
-) -> Result<(Series, f64, World)> {
-    let mut world = World::new(scene, 0).context("cannot build the stiff world")?;
-    world.set_method(method);
-    world.set_step(max_step_s, dt_k);
-    let segments = world.channels();
-    let edges = schedule(segments, span_s);
-    let mut gates = vec![0.0; segments];
-    let steps = (span_s / GRID_S).round() as usize;
-    let mut series = Vec::with_capacity(steps);
-    let mut next_edge = 0;
-    let start = Instant::now();
-    for k in 1..=steps {
-        let t = k as f64 * GRID_S;
-        // switching instants are on the grid (ms multiples): apply those at or before t − grid
-        while let Some(&(te, ch, duty)) = edges.get(next_edge) {
-            if te <= t - GRID_S + 1e-12 {
-                if let Some(g) = gates.get_mut(ch) {
-                    *g = duty;
-                }
-                next_edge += 1;
-            } else {
-                break;
-            }
-        }
-        world.advance(t, &gates)?;
-        let truth = world.truth();
-        series.push(
-            truth
-                .segments
-                .iter()
-                .map(|s| [s.temperature_c, s.martensite_fraction, s.length_m])
-                .collect(),
-        );
-    }
-    Ok((series, start.elapsed().as_secs_f64(), world))
-}
-
-/// Relative time-series error of `run` against `reference`: per variable (T, ξ, l of each
-/// segment) the RMS difference over the grid divided by the variable's scale (its range over
-/// the reference run, at least 1 K / 1e-3 / 1 µm), the worst variable.
-fn error(run: &Series, reference: &Series) -> f64 {
-    let Some(first) = reference.first() else {
-        return f64::INFINITY;
-    };
-    if run.len() != reference.len() {
-        return f64::INFINITY;
-    }
-    let floors = [1.0, 1e-3, 1e-6];
-    let mut worst: f64 = 0.0;
-    for seg in 0..first.len() {
-        for (var, floor) in floors.iter().enumerate() {
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-            let mut sum = 0.0;
-            for (a, b) in run.iter().zip(reference) {
-                let (Some(a), Some(b)) = (a.get(seg), b.get(seg)) else {
-                    return f64::INFINITY;
-                };
-                lo = lo.min(b[var]);
-                hi = hi.max(b[var]);
-                let d = a[var] - b[var];
-                sum += d * d;
-            }
-            let rms = (sum / reference.len() as f64).sqrt();
-            let scale = (hi - lo).max(*floor);
-            let e = rms / scale;
-            worst = if e.is_finite() {
-                worst.max(e)
-            } else {
-                f64::INFINITY
-            };
-        }
-    }
-    worst
+    /// Smallest L2 error the default method reached in the sim's sweep.
+    pub default_min_error: Option<f64>,
+    /// The default method with its thermal sub-steps, through `physics::World` directly.
+    pub substepped: Option<SubsteppedSweep>,
 }
 
 /// Run time at `target` error on the log-log curve of `points` (interpolated between the two
@@ -201,64 +113,250 @@ fn time_at(points: &[&WorkPoint], target: f64) -> Option<(f64, bool)> {
             return Some((interp(*a, *b).exp(), false));
         }
     }
+    // extrapolate at most one decade beyond the measured errors, and only along a curve on
+    // which a smaller error costs more time; otherwise the target is not reached
     let (a, b) = if x < pts[0].0 {
         (pts[0], pts[1])
     } else {
         (pts[pts.len() - 2], pts[pts.len() - 1])
     };
-    Some((interp(a, b).exp(), true))
+    let near = (x - a.0).abs().min((x - b.0).abs()) <= std::f64::consts::LN_10;
+    let sloped = (b.0 - a.0).abs() > 1e-9 && (b.1 - a.1) / (b.0 - a.0) < 0.0;
+    (near && sloped).then(|| (interp(a, b).exp(), true))
 }
 
-/// Runs the sweep (`quick`: a shorter span, fewer settings, one repeat).
+/// Runs the two sweeps (`quick`: a shorter span, fewer steps, one repeat).
 ///
 /// # Errors
-/// The stiff scene is missing or the reference runs fail.
+/// The stiff scene is missing or the sim's reference runs fail.
 pub fn measure(quick: bool) -> Result<Numerics> {
     let scene = Scene::builtin("stiff").context("no built-in `stiff` scene")?;
     let span_s = if quick { 0.5 } else { 2.5 };
     let repeats = if quick { 1 } else { 2 };
-    let reference_step = if quick { 5e-6 } else { 2e-6 };
+    let default_steps: &[f64] = if quick {
+        &[1e-3, 2e-4, 5e-5]
+    } else {
+        &[1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5]
+    };
+    let rk4_steps: &[f64] = if quick {
+        &[2e-5, 1e-5]
+    } else {
+        &[1e-4, 5e-5, 3e-5, 2e-5, 1.5e-5, 1e-5]
+    };
+    let mut rows = Vec::new();
+    for (method, steps) in [
+        (Method::Exponential, default_steps),
+        (Method::Rk4, rk4_steps),
+    ] {
+        let mut spec = SweepSpec::new(&scene, method, steps, span_s);
+        spec.repeats = repeats;
+        let sweep = run_sweep_spec(&scene, &spec)
+            .map_err(|e| anyhow::anyhow!("{} sweep on `stiff`: {e}", method.name()))?;
+        rows.extend(sweep);
+    }
+    let Some(first) = rows.first() else {
+        bail!("the sweeps returned no rows");
+    };
+    let reference = first.reference.to_string();
+    let reference_agreement = first.reference_disagreement;
+    let points: Vec<WorkPoint> = rows.iter().map(WorkPoint::from_row).collect();
+    let of =
+        |m: Method| -> Vec<&WorkPoint> { points.iter().filter(|p| p.method == m.name()).collect() };
+    let default = time_at(&of(Method::Exponential), TARGET_ERROR);
+    let rk4 = time_at(&of(Method::Rk4), TARGET_ERROR);
+    let ratio = match (default, rk4) {
+        (Some((d, _)), Some((r, _))) if r > 0.0 => Some(d / r),
+        _ => None,
+    };
+    Ok(Numerics {
+        scene: scene.name.clone(),
+        span_s,
+        reference,
+        reference_agreement,
+        default_time_s: default.map(|d| d.0),
+        rk4_time_s: rk4.map(|r| r.0),
+        default_over_rk4_time: ratio,
+        extrapolated: default.is_some_and(|d| d.1) || rk4.is_some_and(|r| r.1),
+        default_min_error: of(Method::Exponential)
+            .iter()
+            .filter(|p| !p.failed)
+            .map(|p| p.error)
+            .reduce(f64::min),
+        substepped: None,
+        points,
+    })
+}
+
+/// The default method *as the scenes configure it* (step `h` with the thermal sub-step
+/// ΔT ≤ 1 K·h/1 ms, the scene default at 1 ms) against RK4, driven through `physics::World`
+/// directly, because the sim's sweep runs every method without temperature sub-steps.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SubsteppedSweep {
+    /// Every run (the method name of the default carries `+ΔT`).
+    pub points: Vec<WorkPoint>,
+    /// Reference: the default method at this step with ΔT ≤ 1 mK (s).
+    pub reference_step_s: f64,
+    /// L2 difference of RK4 at the reference step from the reference.
+    pub reference_agreement: f64,
+    /// Default (sub-stepped) run time to [`TARGET_ERROR`] (s).
+    pub default_time_s: Option<f64>,
+    /// RK4 run time to [`TARGET_ERROR`] (s).
+    pub rk4_time_s: Option<f64>,
+    /// Their ratio.
+    pub default_over_rk4_time: Option<f64>,
+    /// Whether either time was extrapolated.
+    pub extrapolated: bool,
+}
+
+/// Output grid step (s): 1 kHz.
+const GRID_S: f64 = 1e-3;
+
+/// The sampled trajectory: per grid instant, per segment `[T, ξ, l]`.
+type Series = Vec<Vec<[f64; 3]>>;
+
+/// The short-wave gait's switching instants (2.5 s period, 200 ms full-duty pulses):
+/// `(time, channel, duty)` sorted by time, within `span_s`.
+fn schedule(segments: usize, span_s: f64) -> Vec<(f64, usize, f64)> {
+    let period = 2.5;
+    let slot = period / segments.max(1) as f64;
+    let mut edges = Vec::new();
+    let mut cycle = 0.0;
+    while cycle < span_s {
+        for ch in 0..segments {
+            let on = cycle + ch as f64 * slot;
+            if on < span_s {
+                edges.push((on, ch, 1.0));
+                edges.push(((on + 0.2).min(span_s), ch, 0.0));
+            }
+        }
+        cycle += period;
+    }
+    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+    edges
+}
+
+/// One run sampled on the grid; returns the trajectory, the stepping wall time and the work.
+fn run_once(
+    scene: &Scene,
+    method: Method,
+    step_s: f64,
+    dt_k: Option<f64>,
+    span_s: f64,
+) -> Result<(Series, f64, meshworm_sim::numerics::Counters)> {
+    let mut world =
+        meshworm_sim::physics::World::new(scene, 0).context("cannot build the world")?;
+    world.set_method(method);
+    world.set_step(step_s, dt_k);
+    // fixed outer steps, as the sim's sweeps use (no ξ-rate limit of the outer step)
+    world.set_fraction_step(None);
+    let segments = world.channels();
+    let edges = schedule(segments, span_s);
+    let mut gates = vec![0.0; segments];
+    let steps = (span_s / GRID_S).round() as usize;
+    let mut series = Vec::with_capacity(steps);
+    let mut next_edge = 0;
+    let start = std::time::Instant::now();
+    for k in 1..=steps {
+        let t = k as f64 * GRID_S;
+        while let Some(&(te, ch, duty)) = edges.get(next_edge) {
+            if te > t - GRID_S + 1e-12 {
+                break;
+            }
+            if let Some(g) = gates.get_mut(ch) {
+                *g = duty;
+            }
+            next_edge += 1;
+        }
+        world.advance(t, &gates)?;
+        series.push(
+            world
+                .truth()
+                .segments
+                .iter()
+                .map(|s| [s.temperature_c, s.martensite_fraction, s.length_m])
+                .collect(),
+        );
+    }
+    Ok((series, start.elapsed().as_secs_f64(), world.counters()))
+}
+
+/// RMS over the grid of each segment's T, ξ and length, each divided by its range over the
+/// reference (at least 1 K / 1e-3 / 1 µm); the worst variable.
+fn series_error(run: &Series, reference: &Series) -> f64 {
+    let Some(first) = reference.first() else {
+        return f64::INFINITY;
+    };
+    if run.len() != reference.len() {
+        return f64::INFINITY;
+    }
+    let floors = [1.0, 1e-3, 1e-6];
+    let mut worst: f64 = 0.0;
+    for seg in 0..first.len() {
+        for (var, floor) in floors.iter().enumerate() {
+            let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+            for (a, b) in run.iter().zip(reference) {
+                let (Some(a), Some(b)) = (a.get(seg), b.get(seg)) else {
+                    return f64::INFINITY;
+                };
+                lo = lo.min(b[var]);
+                hi = hi.max(b[var]);
+                sum += (a[var] - b[var]).powi(2);
+            }
+            let e = (sum / reference.len() as f64).sqrt() / (hi - lo).max(*floor);
+            worst = if e.is_finite() {
+                worst.max(e)
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+    worst
+}
+
+/// Runs the sub-stepped sweep (`quick`: shorter, fewer settings, one repeat).
+///
+/// # Errors
+/// The stiff scene is missing or the reference runs fail.
+pub fn measure_substepped(quick: bool) -> Result<SubsteppedSweep> {
+    let scene = Scene::builtin("stiff").context("no built-in `stiff` scene")?;
+    let span_s = if quick { 0.5 } else { 2.5 };
+    let repeats = if quick { 1 } else { 2 };
+    let reference_step_s = if quick { 5e-6 } else { 2e-6 };
     let (reference, _, _) = run_once(
         &scene,
         Method::Exponential,
-        reference_step,
+        reference_step_s,
         Some(1e-3),
         span_s,
     )
-    .context("the reference run (default method, smallest step) failed")?;
-    let (reference_rk4, _, _) = run_once(&scene, Method::Rk4, reference_step, None, span_s)
-        .context("the reference run (RK4, smallest step) failed")?;
-    let reference_agreement = error(&reference_rk4, &reference);
-
-    let default_settings: Vec<(f64, Option<f64>)> = if quick {
-        vec![(1e-3, Some(1.0)), (2e-4, Some(0.2)), (5e-5, Some(0.05))]
+    .context("the reference run failed")?;
+    let (rk4_reference, _, _) = run_once(&scene, Method::Rk4, reference_step_s, None, span_s)
+        .context("the RK4 reference run failed")?;
+    let reference_agreement = series_error(&rk4_reference, &reference);
+    let default_steps: &[f64] = if quick {
+        &[1e-3, 2e-4, 5e-5]
     } else {
-        [1.0, 0.5, 0.2, 0.1, 0.05, 0.02, 0.01]
-            .iter()
-            .map(|s| (1e-3 * s, Some(1.0 * s)))
-            .collect()
+        &[1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5]
     };
-    let rk4_settings: Vec<f64> = if quick {
-        vec![2e-5, 1e-5]
+    let rk4_steps: &[f64] = if quick {
+        &[2e-5, 1e-5]
     } else {
-        vec![1e-3, 1e-4, 5e-5, 3e-5, 2e-5, 1.5e-5, 1e-5, 5e-6]
+        &[1e-4, 5e-5, 3e-5, 2e-5, 1.5e-5, 1e-5]
     };
-    let mut configs: Vec<(Method, f64, Option<f64>)> = default_settings
-        .into_iter()
-        .map(|(h, k)| (Method::Exponential, h, k))
+    let mut configs: Vec<(Method, f64, Option<f64>)> = default_steps
+        .iter()
+        .map(|&h| (Method::Exponential, h, Some(h / 1e-3)))
         .collect();
-    configs.extend(rk4_settings.into_iter().map(|h| (Method::Rk4, h, None)));
-
+    configs.extend(rk4_steps.iter().map(|&h| (Method::Rk4, h, None)));
     let mut points = Vec::new();
-    for (method, h, k) in configs {
+    for (method, h, dt_k) in configs {
         let mut best: Option<(f64, f64, meshworm_sim::numerics::Counters)> = None;
         let mut failed = false;
         for _ in 0..repeats {
-            match run_once(&scene, method, h, k, span_s) {
-                Ok((series, time, world)) => {
-                    let e = error(&series, &reference);
+            match run_once(&scene, method, h, dt_k, span_s) {
+                Ok((series, time, counters)) => {
                     if best.as_ref().is_none_or(|b| time < b.1) {
-                        best = Some((e, time, world.counters()));
+                        best = Some((series_error(&series, &reference), time, counters));
                     }
                 }
                 Err(_) => {
@@ -267,37 +365,37 @@ pub fn measure(quick: bool) -> Result<Numerics> {
                 }
             }
         }
-        let (e, time, counters) = best.unwrap_or((f64::INFINITY, 0.0, Default::default()));
+        let (error, time_s, counters) = best.unwrap_or((f64::INFINITY, 0.0, Default::default()));
+        let name = match method {
+            Method::Exponential => format!("{}+ΔT", method.name()),
+            Method::Rk4 => method.name().to_string(),
+        };
         points.push(WorkPoint {
-            method: method.name().to_string(),
-            max_step_s: h,
-            max_temperature_step_k: k,
-            error: if failed { f64::INFINITY } else { e },
-            time_s: time,
+            method: name,
+            step_s: h,
+            error: if failed { f64::INFINITY } else { error },
+            linf_error: f64::NAN,
+            time_s,
             steps: counters.steps,
             derivative_evaluations: counters.derivative_evaluations,
-            mechanics_solves: counters.mechanics_solves,
+            factorisations: counters.factorisations,
             failed,
         });
     }
-    let of =
-        |m: Method| -> Vec<&WorkPoint> { points.iter().filter(|p| p.method == m.name()).collect() };
-    let default = time_at(&of(Method::Exponential), TARGET_ERROR);
-    let rk4 = time_at(&of(Method::Rk4), TARGET_ERROR);
-    if points.iter().all(|p| p.failed) {
-        bail!("every work-precision run failed");
-    }
-    let ratio = match (default, rk4) {
-        (Some((d, _)), Some((r, _))) if r > 0.0 => Some(d / r),
-        _ => None,
+    let of = |rk4: bool| -> Vec<&WorkPoint> {
+        points
+            .iter()
+            .filter(|p| (p.method == Method::Rk4.name()) == rk4)
+            .collect()
     };
-    Ok(Numerics {
-        scene: scene.name.clone(),
-        span_s,
+    let default = time_at(&of(false), TARGET_ERROR);
+    let rk4 = time_at(&of(true), TARGET_ERROR);
+    Ok(SubsteppedSweep {
+        reference_step_s,
         reference_agreement,
         default_time_s: default.map(|d| d.0),
         rk4_time_s: rk4.map(|r| r.0),
-        default_over_rk4_time: ratio,
+        default_over_rk4_time: default.zip(rk4).map(|(d, r)| d.0 / r.0.max(1e-12)),
         extrapolated: default.is_some_and(|d| d.1) || rk4.is_some_and(|r| r.1),
         points,
     })

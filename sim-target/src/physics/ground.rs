@@ -14,6 +14,9 @@
 //! translation (it scales all weights); it is kept for the friction-force truth.
 //! Ties (the cumulative weight hitting exactly half) take the midpoint of the tied interval.
 
+/// Bisection depth of an anchor change inside one step (2⁻¹² of the step).
+const MAX_EVENT_DEPTH: u32 = 12;
+
 /// Ground contact state.
 #[derive(Debug, Clone)]
 pub struct Ground {
@@ -29,9 +32,12 @@ pub struct Ground {
     pub slip_m: Vec<f64>,
     centres: Vec<f64>,
     order: Vec<usize>,
-    pairs: Vec<(f64, f64)>,
     mid_radii: Vec<f64>,
     deltas: Vec<f64>,
+    /// Radii the current `loads` were shared for (reused as the next step's start).
+    load_radii: Vec<f64>,
+    end_loads: Vec<f64>,
+    by_delta: Vec<usize>,
 }
 
 impl Ground {
@@ -46,9 +52,11 @@ impl Ground {
             slip_m: vec![0.0; n],
             centres: vec![0.0; n],
             order: (0..n).collect(),
-            pairs: Vec::with_capacity(n),
             mid_radii: vec![0.0; n],
             deltas: vec![0.0; n],
+            load_radii: vec![f64::NAN; n],
+            end_loads: vec![0.0; n],
+            by_delta: Vec::with_capacity(n),
         };
         relative_centres(lengths, &mut g.centres);
         g
@@ -83,33 +91,76 @@ impl Ground {
         for (i, load) in self.loads.iter_mut().enumerate().take(n) {
             *load = self.contact_k * (radii[i] - h).max(0.0);
         }
+        for (lr, &r) in self.load_radii.iter_mut().zip(radii) {
+            *lr = r;
+        }
     }
 
     /// Moves the body for the change from the previous lengths to `lengths` (radii before and
-    /// after for the load share at mid-step). Returns the head displacement (m).
+    /// after the step). Returns the head displacement (m).
+    ///
+    /// Within the step the radii and the segment centres are taken as linear in time. The body
+    /// then moves with the anchor the weighted median picks, a piecewise-constant choice: where
+    /// the pick at the two ends of a sub-interval agrees, that sub-interval is exact; where it
+    /// differs, the sub-interval is bisected (to 2⁻¹² of the step) so a change of anchor — a
+    /// friction event — is landed on rather than smeared over the whole step. This keeps the
+    /// translation independent of the outer step size, which only needs to resolve the
+    /// mechanics.
     #[allow(clippy::needless_range_loop)]
     pub fn update(&mut self, lengths: &[f64], radii_before: &[f64], radii_after: &[f64]) -> f64 {
-        let n = lengths.len().min(self.centres.len());
-        for i in 0..n {
-            self.mid_radii[i] = 0.5 * (radii_before[i] + radii_after[i]);
-        }
-        let mid = std::mem::take(&mut self.mid_radii);
-        self.share_load(&mid);
-        self.mid_radii = mid;
-        // Δcᵢ and the weighted median of −Δcᵢ.
-        self.pairs.clear();
+        let n = lengths
+            .len()
+            .min(self.centres.len())
+            .min(radii_before.len())
+            .min(radii_after.len());
+        // −Δcᵢ: each segment's displacement relative to the head over the step.
         let mut acc = 0.0;
-        let mut total_w = 0.0;
         for i in 0..n {
             let new_c = -(acc + 0.5 * lengths[i]);
             acc += lengths[i];
-            let dc = new_c - self.centres[i];
+            self.deltas[i] = -(new_c - self.centres[i]);
             self.centres[i] = new_c;
-            self.deltas[i] = -dc;
-            self.pairs.push((-dc, self.loads[i]));
-            total_w += self.loads[i];
         }
-        let dx = weighted_median(&mut self.pairs, total_w);
+        // The values (−Δcᵢ) are fixed over the step, only the weights change: sort them once.
+        self.by_delta.clear();
+        self.by_delta.extend(0..n);
+        let deltas = &self.deltas;
+        self.by_delta
+            .sort_unstable_by(|&a, &b| deltas[a].total_cmp(&deltas[b]));
+        let mut dx = 0.0;
+        // The loads of the previous step's end are this step's start (no re-share).
+        let va = if self.load_radii.get(..n) == radii_before.get(..n) {
+            self.median_of_loads(n)
+        } else {
+            self.median_at(0.0, radii_before, radii_after, n)
+        };
+        let vb = self.median_at(1.0, radii_before, radii_after, n);
+        self.end_loads.copy_from_slice(&self.loads);
+        let mut stack = [(0.0_f64, 1.0_f64, va, vb, 0u32); 32];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let (a, b, va, vb, depth) = stack[top];
+            if va == vb {
+                dx += (b - a) * va;
+                continue;
+            }
+            let mid = 0.5 * (a + b);
+            let vm = self.median_at(mid, radii_before, radii_after, n);
+            if depth >= MAX_EVENT_DEPTH || top + 2 > stack.len() {
+                // Switch located to within (b − a): take the midpoint's anchor there.
+                dx += (b - a) * vm;
+                continue;
+            }
+            stack[top] = (a, mid, va, vm, depth + 1);
+            stack[top + 1] = (mid, b, vm, vb, depth + 1);
+            top += 2;
+        }
+        // Loads at the end of the step (truth), slip with the step's anchor displacement.
+        std::mem::swap(&mut self.loads, &mut self.end_loads);
+        for (lr, &r) in self.load_radii.iter_mut().zip(radii_after) {
+            *lr = r;
+        }
         for i in 0..n {
             if self.loads[i] > 0.0 {
                 self.slip_m[i] += (dx - self.deltas[i]).abs();
@@ -117,6 +168,49 @@ impl Ground {
         }
         self.head_position_m += dx;
         dx
+    }
+
+    /// Weighted median of −Δcᵢ with the loads at fraction `s` of the step (radii linear).
+    fn median_at(&mut self, s: f64, before: &[f64], after: &[f64], n: usize) -> f64 {
+        for i in 0..n {
+            self.mid_radii[i] = if s >= 1.0 {
+                after[i]
+            } else {
+                before[i] + s * (after[i] - before[i])
+            };
+        }
+        let mid = std::mem::take(&mut self.mid_radii);
+        self.share_load(&mid[..n]);
+        self.mid_radii = mid;
+        self.median_of_loads(n)
+    }
+
+    /// Weighted median of −Δcᵢ with the current `loads` (values pre-sorted in `by_delta`;
+    /// the same rule as [`weighted_median`]).
+    fn median_of_loads(&mut self, n: usize) -> f64 {
+        let total_w: f64 = self.loads.iter().take(n).sum();
+        if n == 0 || total_w <= 0.0 {
+            return 0.0;
+        }
+        let half = 0.5 * total_w;
+        let mut cum = 0.0;
+        let order = &self.by_delta;
+        for (k, &i) in order.iter().enumerate() {
+            let (v, w) = (self.deltas[i], self.loads[i]);
+            cum += w;
+            if cum > half * (1.0 + 1e-12) {
+                return v;
+            }
+            if cum >= half * (1.0 - 1e-12) {
+                let next = order[k + 1..]
+                    .iter()
+                    .find(|&&j| self.loads[j] > 0.0)
+                    .map(|&j| self.deltas[j])
+                    .unwrap_or(v);
+                return 0.5 * (v + next);
+            }
+        }
+        order.last().map(|&i| self.deltas[i]).unwrap_or(0.0)
     }
 
     /// Segment centre positions (absolute, m).

@@ -71,6 +71,20 @@
 //! resists the tendon's induced shortening) and of anchors that slip where the normal load is
 //! shared by segments whose centres move differently.
 //!
+//! # Long bodies and eq. 6
+//!
+//! Eq. 6 (v = δ·N_w·l_w·f) counts the segments that are off the ground while a wave passes. A
+//! coil takes ≈ 2 s to cool back, so a segment stays elongated for ≈ 2 s after its pulse: with
+//! the paper's 0.5 s slot that is the l_w segments of the wave plus little, but a one-wave gait
+//! squeezed into 2.5 s on worm-100 has 25 ms slots, and some 70 of the 100 segments are still
+//! elongated at any instant. The wave that actually runs along the body is then ≈ 70 segments
+//! long: every slot the freshly heated segment elongates by ≈ δ in front of the wide (anchored)
+//! segments and pushes the narrow head part forward, and the body moves at ≈ 145 mm/s — half
+//! of eq. 6 read with that length (≈ 290 mm/s), not 37 × "eq. 6 with l_w = 1". This is the
+//! gait, not the friction or tendon model: the same per-segment model with the paper's slot
+//! on worm-100 (20 waves, 50 s cycle, every segment pulsed once per 2.5 s) moves at 3.7 mm/s,
+//! 7 % below eq. 6 (`tests/physics_worm.rs`); fixed 1 ms steps give the same 145 mm/s.
+//!
 //! # Step control
 //!
 //! `advance` takes outer (mechanics + ground) steps of at most `numerics.max_step_s`, ending
@@ -478,7 +492,8 @@ impl World {
             let mut t1 = t0 + self.max_step;
             if t1 >= until || until - t1 < 1e-12 * until.max(1.0) {
                 t1 = until;
-            } else if self.method == Method::Exponential
+            }
+            if self.method == Method::Exponential
                 && self
                     .coils
                     .iter()
@@ -487,8 +502,11 @@ impl World {
             {
                 // Nothing can transform before `until`: the exact linear step covers it all.
                 t1 = until;
-            } else if let Some(dxi) = self.max_dxi {
-                // Limit the outer (mechanics/ground) step by the fastest transformation.
+            } else if let Some(dxi) = self.max_dxi.filter(|&d| d < 1.0) {
+                // (A limit of 1 cannot bind: no fraction moves by more than 1, so it means
+                // fixed outer steps.) Limit the outer (mechanics/ground) step by the fastest transformation, also
+                // inside a short call, so the radii stay near-linear over every step (the
+                // ground lands its anchor changes on that linear path).
                 let rate = self
                     .coils
                     .iter()
@@ -507,7 +525,10 @@ impl World {
                         h = h.min(te.max(MIN_OUTER_STEP_S));
                     }
                 }
-                t1 = (t0 + h).min(until);
+                let limited = t0 + h;
+                if limited < t1 && until - limited >= 1e-12 * until.max(1.0) {
+                    t1 = limited;
+                }
             }
             for (i, coil) in self.coils.iter_mut().enumerate() {
                 let duty = gates[i];

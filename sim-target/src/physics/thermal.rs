@@ -497,33 +497,40 @@ impl WireModel {
     /// band the exact linear trajectory does not touch); then takes the exact step and returns
     /// true. The linear solution is exact there, for any `h`.
     pub fn is_quiet(&self, s: &CoilState, h: f64, duty: f64) -> bool {
+        self.quiet_solution(s, h, duty).is_some()
+    }
+
+    /// The exact linear solution over `h` if ξ cannot change over it (see [`Self::is_quiet`]).
+    fn quiet_solution(&self, s: &CoilState, h: f64, duty: f64) -> Option<(f64, f64, f64)> {
         match self.kinetics {
-            None => true,
-            Some(PhaseKinetics::Rate) => false,
+            None => Some(self.linear_solution(s, h, duty)),
+            Some(PhaseKinetics::Rate) => None,
             Some(PhaseKinetics::Algebraic) => {
                 if self.hysteron.shape != HysteronShape::Cosine {
-                    return false;
+                    return None;
                 }
                 let b = &s.branch;
                 let (lo, hi, frozen) = match b.direction {
                     Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f, s.xi <= 0.0),
                     Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s, s.xi >= 1.0),
                 };
+                let sol = self.linear_solution(s, h, duty);
                 if frozen || b.norm < NORM_FLOOR {
-                    return true;
+                    return Some(sol);
                 }
-                let (t1, _, _) = self.linear_solution(s, h, duty);
-                let (a, c) = (s.temperature_c.min(t1), s.temperature_c.max(t1));
-                c <= lo || a >= hi
+                let (a, c) = (s.temperature_c.min(sol.0), s.temperature_c.max(sol.0));
+                (c <= lo || a >= hi).then_some(sol)
             }
         }
     }
 
     fn step_quiet(&self, s: &mut CoilState, h: f64, duty: f64) -> bool {
-        if !self.is_quiet(s, h, duty) {
+        let Some((t1, excess, p)) = self.quiet_solution(s, h, duty) else {
             return false;
-        }
-        self.exact_linear_step(s, h, duty);
+        };
+        s.energy_in_j += p * h;
+        s.energy_convected_j += self.conductance_w_k * excess;
+        s.temperature_c = t1;
         true
     }
 
