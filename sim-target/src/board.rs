@@ -3,15 +3,41 @@
 //!
 //! # How the board runs
 //!
-//! Virtual time is an integer count of nanoseconds ([`VirtualTime`]). The firmware is called
-//! only at whole millisecond ticks (its `Millis` granularity): at a tick the board hands the
-//! firmware every host byte that has arrived since the previous tick (`receive`), runs `poll`,
-//! drains the firmware's transmit queue into the board → host UART and reads the gate states
-//! back. Between ticks the gate duties are constant and the physics is integrated over the
-//! interval in one `World::advance` call, so physics steps land exactly on switching instants.
-//! Idle ticks are skipped: the next event is the earliest of the next host byte's arrival, the
-//! firmware's `next_deadline()`, a pending transmit backlog, a recorder sample and the end of
-//! the run.
+//! Virtual time is an integer count of nanoseconds ([`VirtualTime`]). The firmware runs at two
+//! kinds of instants, as on the real board:
+//!
+//! * **Frame received** (the UART RX interrupt and the main loop that drains it): when a host
+//!   frame is complete — on an unpaced line at the instant [`Sim::write_uart`] is called, on a
+//!   paced line at the arrival of the frame's delimiter byte — the board advances the physics
+//!   exactly to that instant with the gates as they were, calls `Firmware::receive` with
+//!   `Millis(⌊now in ms⌋)` and at once drains the firmware's transmit queue into the board →
+//!   host UART (on a paced line the bytes still leave at the line rate) and reads the gates
+//!   back. A gate switched by that frame switches *at that instant* in the physics. An
+//!   unpaced request/reply exchange therefore costs no virtual time at all.
+//! * **Firmware ticks** (the 1 kHz timer): time-driven work — pulse ends, gait slots,
+//!   closed-loop sampling, telemetry, the link watchdog — runs in `Firmware::poll` at whole
+//!   millisecond ticks, at the tick of the firmware's `next_deadline()`. Bytes of a frame
+//!   still arriving on a paced line are handed over at the first tick at or after their
+//!   arrival (the firmware buffers them until the delimiter).
+//!
+//! The firmware's clock is monotonic: a receive inside millisecond *k* sees `Millis(k)`, the
+//! same value as the tick at *k* (before or after it), and the next poll comes at tick *k + 1*
+//! or later. Between firmware calls the gate duties are constant and the physics is
+//! integrated over the interval in one `World::advance` call, so physics steps land exactly on
+//! switching instants. Idle ticks are skipped: the next event is the earliest of the next
+//! frame delimiter's arrival, the first tick after a partial frame's arrival, the firmware's
+//! `next_deadline()`, a pending transmit backlog, a recorder sample and the end of the run.
+//!
+//! ## Edge timing: within one tick of the schedule
+//!
+//! Because a frame is handled when it arrives and the firmware's clock counts whole
+//! milliseconds, an *on* edge caused by a request lands at the frame's arrival instant, while
+//! the matching *off* edge (a time-driven deadline) lands on a whole tick. A `Pulse` of 200 ms
+//! whose frame completes at t = 12.4 ms switches on at 12.4 ms (firmware time 12) and off at
+//! the poll at 212 ms: 199.6 ms on. Every request-caused on-time is therefore within one
+//! firmware tick (1 ms) *short* of the requested duration, never longer — exactly as on the
+//! ATmega88PA, whose RX interrupt is not aligned to its 1 ms timer. Edges the firmware
+//! schedules itself (gait slots, pulse ends, watchdog and safety cut-offs) stay on whole ticks.
 //!
 //! # Hardware emulation choices
 //!
@@ -22,11 +48,11 @@
 //!   holds that lock while it calls the firmware (the lock is taken only inside `Adc::read`
 //!   during firmware calls, and by the board itself between them), so there is no deadlock, and
 //!   [`Sim`] is `Send`.
-//! * **UART**: see [`crate::uart`]. Host bytes reach the firmware at the first tick at or after
-//!   their (paced) arrival: the firmware's 1 kHz main loop drains its receive buffer. Board
-//!   bytes leave at the line's pace; if the line cannot take the whole queue before the next
-//!   tick the board comes back at that tick to take more (the UART's TX interrupt), so a slow
-//!   line backs up into the firmware's own queue exactly as on the real board.
+//! * **UART**: see [`crate::uart`]. A host frame reaches the firmware when its delimiter
+//!   arrives (see above). Board bytes leave at the line's pace; if the line cannot take the
+//!   whole queue before the next tick the board comes back at that tick to take more (the
+//!   UART's TX interrupt), so a slow line backs up into the firmware's own queue exactly as on
+//!   the real board.
 //! * **Channel count**: the firmware's channel count is a const generic; the scene's channel
 //!   count picks the smallest of N = 8, 32, 128, 256 that fits. Gates beyond the scene's
 //!   channels are unconnected.
@@ -366,7 +392,8 @@ pub struct Sim {
     world: Arc<Mutex<World>>,
     core: Core,
     now: VirtualTime,
-    /// The last tick at which the firmware ran.
+    /// The firmware's clock (whole ms) at its last call, `receive` or `poll`: the board never
+    /// polls again at or before it.
     last_tick: u64,
     /// Whether the firmware may still have bytes queued that the line could not take.
     tx_backlog: bool,
@@ -451,7 +478,7 @@ impl Sim {
             link_cut: false,
             resets: 0,
         };
-        sim.run_tick(0);
+        sim.run_firmware();
         Ok(sim)
     }
 
@@ -485,13 +512,59 @@ impl Sim {
         self.core.gates().len()
     }
 
-    /// Host → board: queue bytes on the UART at the current virtual time. On a paced line they
-    /// arrive one byte time (10 bits) after another; the firmware sees them at the first tick at
-    /// or after arrival. Dropped while the link is cut.
+    /// Host → board: queue bytes on the UART at the current virtual time. On an unpaced line
+    /// they arrive at once: the firmware receives them now, and its reply is ready to
+    /// [`Sim::read_uart`] without any virtual time passing. On a paced line they arrive one byte
+    /// time (10 bits) after another, and the firmware takes a frame when its delimiter arrives
+    /// (see the [module documentation](self)). Dropped while the link is cut.
+    ///
+    /// ```
+    /// use meshworm_protocol::{encode_frame, Request, REQUEST_FRAME_MAX};
+    /// let scene = meshworm_sim::scene::Scene::builtin("pins-only")?;
+    /// let mut sim = meshworm_sim::Sim::new(&scene, 0)?;
+    /// sim.advance(std::time::Duration::from_micros(2500))?;
+    /// let mut sink = [0u8; 256];
+    /// sim.read_uart(&mut sink); // the Booted event
+    /// let mut frame = [0u8; REQUEST_FRAME_MAX];
+    /// let n = encode_frame(1, &Request::Heartbeat, &mut frame)?;
+    /// let before = sim.now();
+    /// sim.write_uart(&frame[..n]);
+    /// assert!(sim.uart_available() > 0); // the reply (a Nack: no session yet), at once
+    /// assert_eq!(sim.now(), before);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn write_uart(&mut self, bytes: &[u8]) {
-        if !self.link_cut {
-            self.host_to_board.write(self.now.ns(), bytes);
+        if self.link_cut || bytes.is_empty() {
+            return;
         }
+        self.host_to_board.write(self.now.ns(), bytes);
+        if self.host_to_board.byte_time_ns().is_none() {
+            // unpaced: every byte has arrived at this instant (the physics is already here)
+            self.run_firmware();
+        }
+    }
+
+    /// When the next thing a host could observe on the link happens, as virtual time since
+    /// power-on: the next board → host byte arrival or the arrival of the next host frame's
+    /// delimiter (after which the firmware answers). `None` if neither is in flight. For a
+    /// server pacing the board to a wall clock: it needs to look again no later than this.
+    ///
+    /// ```
+    /// let scene = meshworm_sim::scene::Scene::builtin("pins-only")?;
+    /// let sim = meshworm_sim::Sim::new(&scene, 0)?;
+    /// // the Booted event is on the (unpaced) line already: nothing *later* is in flight
+    /// assert_eq!(sim.next_link_event(), None);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn next_link_event(&self) -> Option<Duration> {
+        let now = self.now.ns();
+        let out = self.board_to_host.next_arrival_after(now);
+        let rx = self.host_to_board.delimiter_arrival_ns();
+        match (out, rx) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+        .map(Duration::from_nanos)
     }
 
     /// Board → host: moves the bytes that have arrived by now into `out`; returns how many.
@@ -591,11 +664,8 @@ impl Sim {
                 self.account_gates(next);
                 self.now = next;
             }
-            if self.now.is_tick() {
-                let tick = self.now.tick_floor();
-                if tick > self.last_tick && self.tick_due(tick) {
-                    self.run_tick(tick);
-                }
+            if self.firmware_due() {
+                self.run_firmware();
             }
             if let Some(t) = self.next_sample
                 && t <= self.now
@@ -620,6 +690,12 @@ impl Sim {
         if watch != Watch::None
             && let Some(t) = self.board_to_host.next_arrival_after(now)
         {
+            next = next.min(t);
+        }
+        // a poll runs at a whole tick after the firmware's last call, never in the past
+        let first_free_tick = first_free_tick.max(self.now.tick_ceil());
+        if let Some(t) = self.host_to_board.delimiter_arrival_ns() {
+            // a complete frame: the firmware takes it at once
             next = next.min(t);
         }
         if let Some(t) = self.host_to_board.front_arrival_ns() {
@@ -652,14 +728,35 @@ impl Sim {
                 .is_some_and(|Millis(d)| deadline_tick(self.last_tick, d) <= tick)
     }
 
-    /// Runs the firmware at whole tick `tick` (the current instant).
-    fn run_tick(&mut self, tick: u64) {
+    /// Whether the firmware runs at the current instant: a host frame's delimiter has arrived
+    /// (RX), or this is a whole tick after the firmware's last call at which a deadline, a
+    /// transmit backlog or a partial frame's bytes are due (timer).
+    fn firmware_due(&self) -> bool {
+        let now = self.now.ns();
+        if self
+            .host_to_board
+            .delimiter_arrival_ns()
+            .is_some_and(|t| t <= now)
+        {
+            return true;
+        }
+        self.now.is_tick() && {
+            let tick = self.now.tick_floor();
+            tick > self.last_tick && self.tick_due(tick)
+        }
+    }
+
+    /// Runs the firmware at the current instant (the physics is already here): `receive` with
+    /// every host byte that has arrived, else `poll`, at firmware time `Millis(⌊now⌋)`; then
+    /// drains its transmit queue and reads the gates back, both at this instant.
+    fn run_firmware(&mut self) {
+        let now_ns = self.now.ns();
+        let tick = self.now.tick_floor();
         let now = Millis(firmware_millis(tick));
-        let tick_ns = tick.saturating_mul(NS_PER_TICK);
         self.rx_scratch.clear();
         if self
             .host_to_board
-            .drain_arrived_into(tick_ns, &mut self.rx_scratch)
+            .drain_arrived_into(now_ns, &mut self.rx_scratch)
             > 0
         {
             // `receive` also runs everything `poll` runs, before and after the frames
@@ -667,19 +764,21 @@ impl Sim {
         } else {
             self.core.poll(now);
         }
-        self.last_tick = tick;
-        self.drain_tx(tick_ns);
-        self.read_gates(tick_ns);
+        self.last_tick = self.last_tick.max(tick);
+        self.drain_tx(now_ns);
+        self.read_gates(now_ns);
     }
 
     /// Takes what the board → host line can carry before the next tick from the firmware; if
     /// the firmware still has bytes queued, the board comes back at the next tick for more.
-    fn drain_tx(&mut self, tick_ns: u64) {
-        let horizon = tick_ns.saturating_add(NS_PER_TICK);
+    fn drain_tx(&mut self, now_ns: u64) {
+        let horizon = (now_ns / NS_PER_TICK)
+            .saturating_add(1)
+            .saturating_mul(NS_PER_TICK);
         while self.core.tx_pending() > 0 {
             let room = self
                 .board_to_host
-                .room_before(tick_ns, horizon)
+                .room_before(now_ns, horizon)
                 .min(TX_CHUNK);
             if room == 0 {
                 break;
@@ -689,7 +788,7 @@ impl Sim {
                 break;
             }
             if !self.link_cut {
-                self.board_to_host.write(tick_ns, &self.tx_scratch[..n]);
+                self.board_to_host.write(now_ns, &self.tx_scratch[..n]);
             }
         }
         self.tx_backlog = self.core.tx_pending() > 0;

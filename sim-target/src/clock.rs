@@ -1,8 +1,10 @@
 //! Virtual time: integer nanoseconds since the emulated board was powered, never the wall clock.
 //!
-//! The firmware's tick is one millisecond ([`NS_PER_TICK`]); the board calls the firmware only at
-//! whole ticks, so every gate edge lands exactly on a tick. The physics sees seconds as `f64`
-//! converted from the integer count, so the same virtual instant always maps to the same `f64`.
+//! The firmware's tick is one millisecond ([`NS_PER_TICK`]): its clock counts whole ms, and the
+//! board polls it at whole ticks. A host frame is handled at its arrival instant, inside a
+//! tick, with the firmware clock at that tick's count (see [`crate::board`]). The physics sees
+//! seconds as `f64` converted from the integer count, so the same virtual instant always maps
+//! to the same `f64`.
 //!
 //! ```
 //! use meshworm_sim::clock::{VirtualTime, NS_PER_TICK};

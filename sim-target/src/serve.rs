@@ -252,7 +252,9 @@ impl PtyServer {
             // board → host
             let n = sim.read_uart(&mut buf);
             let reached_end = end.is_some_and(|e| sim.now() >= e);
-            summary.virtual_time = sim.now().saturating_sub(virtual_start);
+            let now_after = sim.now();
+            let next_link_event = sim.next_link_event();
+            summary.virtual_time = now_after.saturating_sub(virtual_start);
             drop(sim);
             if n > 0 {
                 let written = self.write_master(&buf[..n])?;
@@ -262,8 +264,17 @@ impl PtyServer {
             if reached_end {
                 break;
             }
-            self.master
-                .set_timeout(if behind { Duration::ZERO } else { POLL })?;
+            // wait for host bytes no longer than until the board next has something for the
+            // host (a byte arriving, or a frame it will answer), so paced bytes leave on time
+            let wait = if behind {
+                Duration::ZERO
+            } else {
+                next_link_event.map_or(POLL, |t| {
+                    let ahead = t.saturating_sub(now_after).as_secs_f64() / self.options.speed;
+                    Duration::from_secs_f64(ahead.min(POLL.as_secs_f64()))
+                })
+            };
+            self.master.set_timeout(wait)?;
         }
         Ok(summary)
     }

@@ -5,9 +5,9 @@
 //! 10 bit times (start bit, 8 data bits, stop bit) at the line's baud rate, rounded up to the
 //! nanosecond. On an unpaced line every byte arrives at the instant it is written.
 //!
-//! The board owns two lines: host → board (bytes are handed to the firmware at the first
-//! millisecond tick at or after their arrival) and board → host (the host sees a byte once its
-//! arrival time has passed).
+//! The board owns two lines: host → board (a complete frame is handed to the firmware at the
+//! arrival of its delimiter, as the UART RX interrupt would; see [`crate::board`]) and board →
+//! host (the host sees a byte once its arrival time has passed).
 //!
 //! ```
 //! use meshworm_sim::uart::UartLine;
@@ -98,6 +98,22 @@ impl UartLine {
     /// Arrival time of the oldest byte still in flight.
     pub fn front_arrival_ns(&self) -> Option<u64> {
         self.in_flight.front().map(|&(t, _)| t)
+    }
+
+    /// Arrival time of the oldest frame delimiter (`0x00`) still in flight: the instant a
+    /// complete frame is in the receiver's hands.
+    ///
+    /// ```
+    /// use meshworm_sim::uart::UartLine;
+    /// let mut line = UartLine::new(Some(10_000)); // 1 ms per byte
+    /// line.write(0, &[7, 8, 0, 9]);
+    /// assert_eq!(line.delimiter_arrival_ns(), Some(3_000_000));
+    /// ```
+    pub fn delimiter_arrival_ns(&self) -> Option<u64> {
+        self.in_flight
+            .iter()
+            .find(|&&(_, byte)| byte == 0)
+            .map(|&(t, _)| t)
     }
 
     /// Arrival time of the oldest byte still in flight that arrives strictly after `now_ns`

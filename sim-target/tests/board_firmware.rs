@@ -1,5 +1,6 @@
-//! The emulated board runs the real firmware unchanged: pulse edges land on whole millisecond
-//! ticks, the coil heats in the ground truth, the UART paces bytes, resets restart the firmware
+//! The emulated board runs the real firmware unchanged: a frame is handled at its arrival
+//! instant and time-driven edges land on whole millisecond ticks (every edge within one tick of
+//! its schedule), the coil heats in the ground truth, the UART paces bytes, resets restart the firmware
 //! while the physics keeps going, and runs are deterministic.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -48,7 +49,7 @@ fn reply(port: &mut SimPort, seq: u16, limit: Duration) -> Option<(Uplink, Durat
 }
 
 #[test]
-fn pulse_edges_land_on_ticks_and_the_coil_heats() {
+fn pulse_starts_at_arrival_ends_on_a_tick_and_the_coil_heats() {
     let scene = Scene::builtin("segment-bench").unwrap();
     let sim = shared(Sim::new(&scene, 1).unwrap());
     let mut host = SimHost::new(sim.clone());
@@ -83,12 +84,22 @@ fn pulse_edges_land_on_ticks_and_the_coil_heats() {
     let off = edges[1];
     assert_eq!((on.channel, on.duty), (0, 1.0));
     assert_eq!((off.channel, off.duty), (0, 0.0));
-    // on at the first whole tick after the request arrived, off exactly 200 ticks later
-    let first_tick =
-        Duration::from_nanos((written_at.as_nanos() as u64).div_ceil(NS_PER_TICK) * NS_PER_TICK);
-    assert_eq!(on.time, first_tick);
-    assert_eq!(off.time - on.time, Duration::from_millis(200));
-    assert_eq!(s.gate_stats().max_on[0], Duration::from_millis(200));
+    // on at the instant the (unpaced) request arrived, as the real board's RX interrupt does;
+    // off at the firmware's poll 200 ms after the tick count it saw (⌊written_at⌋): 199.6 ms on,
+    // within one tick of the schedule
+    let written_ms =
+        Duration::from_nanos((written_at.as_nanos() as u64) / NS_PER_TICK * NS_PER_TICK);
+    assert_eq!(on.time, written_at);
+    assert_eq!(off.time, written_ms + Duration::from_millis(200));
+    assert_eq!(
+        off.time.subsec_nanos() as u64 % NS_PER_TICK,
+        0,
+        "off on a tick"
+    );
+    let on_time = off.time - on.time;
+    assert_eq!(on_time, Duration::from_micros(199_600));
+    assert!(on_time > Duration::from_millis(199) && on_time <= Duration::from_millis(200));
+    assert_eq!(s.gate_stats().max_on[0], on_time);
     assert_eq!(s.gate_stats().pulses[0], 1);
     assert_eq!(s.firmware_counters().pulses, 1);
     // the coil heated while the gate was on and the supply drew energy
@@ -101,7 +112,7 @@ fn pulse_edges_land_on_ticks_and_the_coil_heats() {
 }
 
 #[test]
-fn unpaced_reply_comes_at_the_next_tick() {
+fn unpaced_reply_comes_at_once() {
     let scene = Scene::builtin("pins-only").unwrap();
     let sim = shared(Sim::new(&scene, 0).unwrap());
     let mut port = SimPort::new(sim.clone());
@@ -109,7 +120,122 @@ fn unpaced_reply_comes_at_the_next_tick() {
     port.write(&frame(9, &hello()));
     let (body, at) = reply(&mut port, 9, Duration::from_millis(100)).unwrap();
     assert!(matches!(body, Uplink::HelloReply(_)));
-    assert_eq!(at, Duration::from_millis(6));
+    // no virtual time passes: the firmware handled the frame the instant it arrived
+    assert_eq!(at, Duration::from_micros(5300));
+}
+
+#[test]
+fn unpaced_round_trips_cost_no_virtual_time() {
+    let scene = Scene::builtin("segment-bench").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    lock_sim(&sim).advance(Duration::from_micros(2700)).unwrap();
+    let t0 = lock_sim(&sim).now();
+    for _ in 0..50 {
+        assert_eq!(host.request(&Request::Heartbeat).unwrap(), Uplink::Ack);
+        let reply = host
+            .request(&Request::ReadSensors(meshworm_protocol::SensorWindow {
+                first: 0,
+                count: 1,
+            }))
+            .unwrap();
+        assert!(matches!(reply, Uplink::Sensors(_)), "{reply:?}");
+    }
+    assert_eq!(lock_sim(&sim).now(), t0);
+}
+
+#[test]
+fn a_poll_and_a_receive_in_the_same_millisecond_both_take_effect() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    let pulse = |channel| {
+        Request::Pulse(Pulse {
+            channel,
+            duration_ms: 10,
+            duty: Duty::FULL,
+        })
+    };
+    lock_sim(&sim).advance(Duration::from_micros(300)).unwrap();
+    lock_sim(&sim).record_gate_history();
+    let t0 = lock_sim(&sim).now();
+    let t0_ms = Duration::from_millis(t0.as_millis() as u64);
+    assert_eq!(host.request(&pulse(0)).unwrap(), Uplink::Ack);
+    // to the tick where the pulse ends (the poll at t0_ms + 10 ms switches it off) and, in that
+    // same millisecond, a pulse on the next channel: the receive after the poll switches it on
+    {
+        let mut s = lock_sim(&sim);
+        let end = t0_ms + Duration::from_millis(10);
+        let now = s.now();
+        s.advance(end - now).unwrap();
+        assert_eq!(s.gate_duties()[0], 0.0);
+    }
+    assert_eq!(host.request(&pulse(1)).unwrap(), Uplink::Ack);
+    assert_eq!(lock_sim(&sim).gate_duties()[1], 1.0);
+    // 0.6 ms later, still in that millisecond, a channel-off: the receive sees the same ms
+    lock_sim(&sim).advance(Duration::from_micros(600)).unwrap();
+    assert_eq!(
+        host.request(&Request::ChannelOff(ChannelSelect::All))
+            .unwrap(),
+        Uplink::Ack
+    );
+    lock_sim(&sim).advance(Duration::from_millis(30)).unwrap();
+    let s = lock_sim(&sim);
+    let edges: Vec<(Duration, usize, f64)> = s
+        .gate_history()
+        .iter()
+        .map(|e| (e.time, e.channel, e.duty))
+        .collect();
+    let tick = t0_ms + Duration::from_millis(10);
+    assert_eq!(
+        edges,
+        vec![
+            (t0, 0, 1.0),
+            (tick, 0, 0.0),
+            (tick, 1, 1.0),
+            (tick + Duration::from_micros(600), 1, 0.0),
+        ]
+    );
+    assert_eq!(s.firmware_counters().pulses, 2);
+}
+
+#[test]
+fn a_paced_frame_switches_the_gate_when_its_delimiter_arrives() {
+    let mut scene = Scene::builtin("pins-only").unwrap();
+    scene.board.baud = Some(115_200);
+    let byte = 10_000_000_000u64.div_ceil(115_200);
+    let sim = shared(Sim::new(&scene, 0).unwrap());
+    let mut host = SimHost::new(sim.clone());
+    host.hello().unwrap();
+    let request = frame(
+        40,
+        &Request::Pulse(Pulse {
+            channel: 1,
+            duration_ms: 50,
+            duty: Duty::FULL,
+        }),
+    );
+    let mut port = SimPort::new(sim.clone());
+    {
+        let mut s = lock_sim(&sim);
+        s.advance(Duration::from_micros(100)).unwrap();
+        s.record_gate_history();
+    }
+    let t0 = port.now();
+    port.write(&request);
+    lock_sim(&sim).advance(Duration::from_millis(80)).unwrap();
+    let s = lock_sim(&sim);
+    let edges = s.gate_history();
+    assert_eq!(edges.len(), 2, "{edges:?}");
+    let arrival = t0 + Duration::from_nanos(byte * request.len() as u64);
+    assert_eq!((edges[0].time, edges[0].duty), (arrival, 1.0));
+    let arrival_ms = Duration::from_millis(arrival.as_millis() as u64);
+    assert_eq!(
+        (edges[1].time, edges[1].duty),
+        (arrival_ms + Duration::from_millis(50), 0.0)
+    );
 }
 
 #[test]
@@ -138,11 +264,9 @@ fn paced_uart_delays_bytes_by_ten_bits_each() {
         elapsed >= min,
         "reply after {elapsed:?}, the line needs ≥ {min:?}"
     );
-    // at most one tick of latency plus one byte of rounding beyond the wire time
-    assert!(
-        elapsed <= min + Duration::from_millis(1) + byte,
-        "reply after {elapsed:?} > {min:?} + 1 ms"
-    );
+    // the firmware answers the instant the request's delimiter arrives and the reply leaves
+    // back to back: the round trip is the wire time of the two frames
+    assert_eq!(elapsed, min, "reply after {elapsed:?}, wire time {min:?}");
 }
 
 #[test]
@@ -181,7 +305,7 @@ fn reset_restarts_the_firmware_and_keeps_the_physics() {
     host.hello().unwrap();
     let pulse = Request::Pulse(Pulse {
         channel: 0,
-        duration_ms: 300,
+        duration_ms: 200,
         duty: Duty::FULL,
     });
     assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
@@ -253,7 +377,7 @@ fn emergency_stop_switches_everything_off_at_the_tick() {
     for ch in 0..3 {
         let pulse = Request::Pulse(Pulse {
             channel: ch,
-            duration_ms: 300,
+            duration_ms: 200,
             duty: Duty::FULL,
         });
         assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
@@ -269,7 +393,7 @@ fn emergency_stop_switches_everything_off_at_the_tick() {
     // a fourth channel is over the supply budget: refused, nothing switched
     let fourth = Request::Pulse(Pulse {
         channel: 3,
-        duration_ms: 300,
+        duration_ms: 200,
         duty: Duty::FULL,
     });
     assert!(matches!(host.request(&fourth).unwrap(), Uplink::Nack(_)));
@@ -348,7 +472,7 @@ fn silent_host_trips_the_watchdog_and_gates_go_off() {
         duration_ms: 2000,
         duty: Duty::FULL,
     });
-    // a 2 s pulse is over the 350 ms heat budget: refused; a 300 ms one is fine
+    // a 2 s pulse is over the 200 ms heat budget: refused
     assert!(matches!(host.request(&pulse).unwrap(), Uplink::Nack(_)));
     let gait = meshworm_protocol::Gait {
         waves: 1,
@@ -449,7 +573,7 @@ mod interlocks {
             prop_assert!(s.gate_duties().iter().all(|&d| d == 0.0));
             let rec = s.take_recording().unwrap();
             // the heat account bounds the wire temperature for any sequence (≈ 225 °C seen at
-            // 400 mA with the default 350 ms budget: hot, but far from annealing the NiTi)
+            // 400 mA with the default heat budget: hot, but far from annealing the NiTi)
             prop_assert!(
                 rec.peak_coil_temperature_c < 300.0,
                 "peak coil {} °C, mesh {} °C",

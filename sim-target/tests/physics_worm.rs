@@ -93,7 +93,11 @@ fn worm100_short_wave_is_below_eq6_and_inside_the_domain() {
     );
     assert!(f.delta_m > 1e-3, "δ = {}", f.delta_m);
     assert!(f.speed_m_s > 0.0, "speed {}", f.speed_m_s);
-    assert!(f.speed_m_s < eq6, "speed {} not below eq. 6 {eq6}", f.speed_m_s);
+    assert!(
+        f.speed_m_s < eq6,
+        "speed {} not below eq. 6 {eq6}",
+        f.speed_m_s
+    );
 }
 
 /// The board's worm-100 gait (one wave, 2.5 s, 25 ms slots): fast, because the wave it makes
@@ -119,36 +123,63 @@ fn worm100_fast_single_wave_is_a_long_wave() {
     assert!(f.speed_m_s < eq6_effective);
 }
 
-#[test]
-#[ignore]
-fn diag_fraction_step() {
-    for (cap, dxi) in [(0.001, None), (0.01, None), (0.1, Some(0.05)), (0.1, Some(0.02)), (0.05, Some(0.02))] {
-        let mut scene = Scene::builtin("paper").unwrap();
-        scene.numerics.max_step_s = cap;
-        scene.numerics.max_fraction_step = dxi;
-        let sched = GaitSchedule::short_wave(5, 2.5, 0.2);
-        let mut w = World::new(&scene, 7).unwrap();
-        let t = std::time::Instant::now();
-        sched.run(&mut w, 25.0, 0.01, |_| {}).unwrap();
-        let x0 = w.truth().body_position_m;
-        sched.run(&mut w, 25.0, 0.01, |_| {}).unwrap();
-        println!("cap {cap} dxi {dxi:?}: speed {:.4} mm/s, solves {}, iters {}, wall {:?}", (w.truth().body_position_m - x0) / 25.0 * 1e3, w.counters().mechanics_solves, w.counters().factorisations, t.elapsed());
-    }
+/// Head speed (m/s) over cycles 11–20 of `sched` with the given outer-step settings, the
+/// World advanced in calls of `call_s` (the board's cadence is ≈ 10 ms).
+fn speed_with_steps(
+    name: &str,
+    sched: &GaitSchedule,
+    step: (f64, Option<f64>),
+    call_s: f64,
+    warm_s: f64,
+    measured_s: f64,
+) -> f64 {
+    let mut scene = Scene::builtin(name).unwrap();
+    scene.numerics.max_step_s = step.0;
+    scene.numerics.max_fraction_step = step.1;
+    let mut w = World::new(&scene, 7).unwrap();
+    sched.run(&mut w, warm_s, call_s, |_| {}).unwrap();
+    let x0 = w.truth().body_position_m;
+    sched.run(&mut w, measured_s, call_s, |_| {}).unwrap();
+    (w.truth().body_position_m - x0) / measured_s
 }
 
+/// The adaptive outer step (the paper scene's default) gives the same speed as fine fixed
+/// steps: the ground lands anchor changes inside a step, so the translation does not drift
+/// with the step size (it did, to 3.69 mm/s, when the whole step took the mid-step anchor).
 #[test]
-#[ignore]
-fn diag_worm_step() {
-    for (cap, dxi) in [(0.001, None), (0.01, None), (0.1, Some(0.05)), (0.1, Some(0.2)), (0.1, Some(0.5))] {
-        let mut scene = Scene::builtin("worm-100").unwrap();
-        scene.numerics.max_step_s = cap;
-        scene.numerics.max_fraction_step = dxi;
-        let sched = GaitSchedule::short_wave(100, 2.5, 0.2);
-        let mut w = World::new(&scene, 7).unwrap();
-        let t = std::time::Instant::now();
-        sched.run(&mut w, 5.0, 0.01, |_| {}).unwrap();
-        let x0 = w.truth().body_position_m;
-        sched.run(&mut w, 5.0, 0.01, |_| {}).unwrap();
-        println!("worm cap {cap} dxi {dxi:?}: speed {:.3} mm/s, solves {}, wall {:?}", (w.truth().body_position_m - x0) / 5.0 * 1e3, w.counters().mechanics_solves, t.elapsed());
+fn adaptive_outer_step_keeps_the_paper_speed() {
+    let sched = GaitSchedule::short_wave(5, 2.5, 0.2);
+    let reference = speed_with_steps("paper", &sched, (0.001, None), 0.01, 25.0, 25.0);
+    let default_scene = Scene::builtin("paper").unwrap();
+    let default_step = (
+        default_scene.numerics.max_step_s,
+        default_scene.numerics.max_fraction_step,
+    );
+    for (step, call_s) in [
+        (default_step, 0.01),
+        (default_step, 2.5),
+        ((0.05, Some(0.02)), 2.5),
+    ] {
+        let v = speed_with_steps("paper", &sched, step, call_s, 25.0, 25.0);
+        println!(
+            "paper short wave, outer step {step:?}, calls of {call_s} s: {:.4} mm/s (fixed 1 ms: {:.4})",
+            v * 1e3,
+            reference * 1e3
+        );
+        assert!(
+            (v / reference - 1.0).abs() < 0.01,
+            "speed {v} vs fixed-1 ms {reference}"
+        );
     }
+    let worm = GaitSchedule::short_wave(100, 2.5, 0.2);
+    let reference = speed_with_steps("worm-100", &worm, (0.001, None), 0.01, 5.0, 5.0);
+    let scene = Scene::builtin("worm-100").unwrap();
+    let step = (scene.numerics.max_step_s, scene.numerics.max_fraction_step);
+    let v = speed_with_steps("worm-100", &worm, step, 0.01, 5.0, 5.0);
+    println!(
+        "worm-100 one wave, default outer step {step:?}: {:.2} mm/s (fixed 1 ms: {:.2})",
+        v * 1e3,
+        reference * 1e3
+    );
+    assert!((v / reference - 1.0).abs() < 0.01, "{v} vs {reference}");
 }

@@ -19,6 +19,17 @@
 //!   removes that stiffness instead of integrating it.
 //! * **Diagnostic**: the mesh temperature at the coil contact (first-order lag of the wire's
 //!   excess temperature), used for the glass-transition check; it does not feed back.
+//!   Its two parameters (`mesh_thermal.coupling_fraction = 0.5`, `time_constant_s = 3`) are
+//!   estimates with no source, and **not conservative** for the contact line itself: for
+//!   bodies in contact the surface temperature is the effusivity-weighted mean
+//!   (e = √(kρc): NiTi ≈ 9.9e3, polyester ≈ 5.8e2 W·s½/(m²·K)), so the polyester surface
+//!   touching the wire sits at ≈ 0.94 of the wire's excess temperature (the wire is
+//!   isothermal after ≈ 2 ms: r²/α). The heated layer is thin — √(α·t) ≈ 0.15 mm of
+//!   polyester over a 200 ms pulse, about a fibre radius — so the 0.5 lag describes the
+//!   fibre's bulk, not its skin: a skin at the contact line reaches the wire's peak
+//!   (≈ 130 °C in the paper's short wave, above polyester's ≈ 70–80 °C glass transition) for
+//!   tens of milliseconds per pulse. `mesh_temperature_max_c` is therefore a bulk figure;
+//!   read the wire's peak temperature as the contact-line bound.
 //!
 //! Not modelled (documented simplifications): the stress dependence of the transformation
 //! temperatures (Clausius–Clapeyron), the temperature coefficient of resistance within a phase,
