@@ -525,7 +525,7 @@ impl World {
                     .map(|(i, c)| wire.fraction_rate(c, gates[i]))
                     .fold(0.0, f64::max);
                 let mut h = if rate > 0.0 {
-                    (dxi / rate).clamp(MIN_OUTER_STEP_S, self.max_step)
+                    (dxi / rate).clamp(MIN_OUTER_STEP_S.min(self.max_step), self.max_step)
                 } else {
                     self.max_step
                 };
