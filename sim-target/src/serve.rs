@@ -4,7 +4,10 @@
 //! `/dev/pts/3`) with `serialport` exactly as it opens a real board. [`PtyServer::run`] then
 //! runs the board with virtual time following the wall clock × `speed` — the only place the
 //! wall clock is read in this crate, and only to pace — and shuttles bytes between the PTY
-//! master and the board's UART.
+//! master and the board's UART. Between looks at the PTY it waits for host bytes at most 1 ms,
+//! and never past the next instant the board has something for the host (a paced byte
+//! arriving, or a host frame complete and answered at once), so the host sees paced bytes at
+//! their arrival instants and an unpaced reply as soon as the PTY carries it.
 //!
 //! The server keeps its own handle on the slave side open for its whole life, so reads on the
 //! master never fail with `EIO` while no host is attached, and a host can close the port and

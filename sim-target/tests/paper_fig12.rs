@@ -6,11 +6,10 @@
 //! drives the gate with PWM. With the scene's averaged PWM model a duty `D` delivers the mean
 //! power `D·I²·R`, so a duty of 250 ‰ at 400 mA heats exactly like 200 mA DC
 //! (I_rms² = 0.25 · 0.4² = 0.2²). Both drives are `Pulse` requests sent as protocol frames;
-//! the 400 mA pulse is the paper's 200 ms (lengthened until the deflection is reached, within
-//! the firmware's limits), the 200 mA-equivalent pulse may run up to the firmware's 2 s max
-//! on-time. The target deflection is half of the largest deflection the 400 mA drive reaches,
+//! the 400 mA pulse is the paper's 200 ms, the 200 mA-equivalent pulse the longest (up to the
+//! firmware's 2 s max on-time) that the firmware's heat budget accepts at its duty. The target deflection is half of the largest deflection the 400 mA drive reaches,
 //! so the test does not depend on the absolute stroke of the calibration; the 200 mA-equivalent
-//! drive must reach it too (within its 2 s pulse).
+//! drive must reach it too (within its pulse).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::time::Duration;
@@ -34,12 +33,21 @@ fn drive(duty_permille: u16, duration_ms: u16) -> Drive {
     host.sleep(Duration::from_millis(100)).unwrap();
     lock_sim(&sim).record_gate_history();
     lock_sim(&sim).start_recording(Duration::from_millis(1));
-    let pulse = Request::Pulse(Pulse {
-        channel: 0,
-        duration_ms,
-        duty: Duty::from_permille(duty_permille).unwrap(),
-    });
-    assert_eq!(host.request(&pulse).unwrap(), Uplink::Ack);
+    // the longest pulse up to `duration_ms` the firmware's heat budget accepts at this duty
+    // (a refused pulse switches nothing)
+    let mut duration_ms = duration_ms;
+    loop {
+        let pulse = Request::Pulse(Pulse {
+            channel: 0,
+            duration_ms,
+            duty: Duty::from_permille(duty_permille).unwrap(),
+        });
+        match host.request(&pulse).unwrap() {
+            Uplink::Ack => break,
+            Uplink::Nack(_) if duration_ms > 50 => duration_ms -= 50,
+            other => panic!("pulse of {duration_ms} ms refused: {other:?}"),
+        }
+    }
     host.sleep(Duration::from_millis(u64::from(duration_ms) + 1500))
         .unwrap();
     let mut s = lock_sim(&sim);
@@ -104,13 +112,13 @@ fn fig12_higher_current_is_faster_and_cheaper() {
         target * 1e3,
         t400 * 1e3,
         e400,
-        got200.map_or("never within 2 s".to_owned(), |(t, e)| format!(
+        got200.map_or("never within its pulse".to_owned(), |(t, e)| format!(
             "after {:.0} ms / {e:.3} J",
             t * 1e3
         ))
     );
     let (t200, e200) =
-        got200.expect("the 200 mA-equivalent drive reaches the deflection within 2 s");
+        got200.expect("the 200 mA-equivalent drive reaches the deflection within its pulse");
     assert!(t400 < t200, "400 mA must be sooner: {t400} s vs {t200} s");
     assert!(
         e400 < e200,

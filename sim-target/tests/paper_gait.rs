@@ -145,7 +145,12 @@ fn run_gait(wave_length: u8, seed: u64) -> GaitFigures {
     assert_eq!(
         s.firmware_counters().trips,
         0,
-        "no safety trips in the paper's gait"
+        "no safety trips in the paper's gait: {:?}",
+        host.events()
+            .iter()
+            .filter(|e| matches!(e, Uplink::SafetyTrip(_)))
+            .take(3)
+            .collect::<Vec<_>>()
     );
 
     let fingerprint = format!(
