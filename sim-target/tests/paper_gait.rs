@@ -9,7 +9,7 @@
 
 use std::time::Duration;
 
-use meshworm_protocol::{Direction, Duty, Gait, Request, Uplink};
+use meshworm_protocol::{Direction, Duty, Gait, Request, TripReason, Uplink};
 use meshworm_sim::host::SimHost;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
@@ -37,6 +37,10 @@ struct GaitFigures {
     energy_per_pulse_j: f64,
     /// Eq. 6 for the simulated δ: δ·N_w·l_w·f (m/s).
     eq6_m_s: f64,
+    /// Safety trips the firmware counted over the run.
+    trips: u32,
+    /// The reason of every `SafetyTrip` event the host received, in order.
+    trip_reasons: Vec<TripReason>,
     /// Everything the board saw, for the bit-identity check.
     fingerprint: String,
 }
@@ -142,15 +146,21 @@ fn run_gait(wave_length: u8, seed: u64) -> GaitFigures {
         "{stats:?}"
     );
     assert!(stats.max_channels_on <= 3, "{stats:?}");
+    // safety trips: counted by the firmware, each reported to the host (the tests decide
+    // which are allowed)
+    let trips = s.firmware_counters().trips;
+    let trip_reasons: Vec<TripReason> = host
+        .events()
+        .iter()
+        .filter_map(|e| match e {
+            Uplink::SafetyTrip(trip) => Some(trip.reason),
+            _ => None,
+        })
+        .collect();
     assert_eq!(
-        s.firmware_counters().trips,
-        0,
-        "no safety trips in the paper's gait: {:?}",
-        host.events()
-            .iter()
-            .filter(|e| matches!(e, Uplink::SafetyTrip(_)))
-            .take(3)
-            .collect::<Vec<_>>()
+        trip_reasons.len(),
+        trips as usize,
+        "every counted trip reported to the host"
     );
 
     let fingerprint = format!(
@@ -168,6 +178,8 @@ fn run_gait(wave_length: u8, seed: u64) -> GaitFigures {
         speed_m_s,
         energy_per_pulse_j,
         eq6_m_s,
+        trips,
+        trip_reasons,
         fingerprint,
     }
 }
@@ -187,6 +199,11 @@ fn report(label: &str, f: &GaitFigures) {
 fn paper_short_wave_through_the_firmware() {
     let short = run_gait(1, 0);
     report("short wave", &short);
+    assert_eq!(
+        short.trips, 0,
+        "no safety trips in the paper's short wave: {:?}",
+        short.trip_reasons
+    );
     let delta_mm = short.delta_m * 1e3;
     let speed_mm_s = short.speed_m_s * 1e3;
     assert!(
@@ -211,6 +228,27 @@ fn paper_long_wave_is_slower_than_short_wave() {
     let long = run_gait(2, 0);
     report("short wave", &short);
     report("long wave", &long);
+    assert_eq!(
+        short.trips, 0,
+        "no safety trips in the short wave: {:?}",
+        short.trip_reasons
+    );
+    // l_w = 2 drives a segment in two adjacent slots: the firmware clips the second pulse of
+    // each pair at the heat budget. Those clips are the only trips allowed.
+    eprintln!(
+        "long wave: {} safety trips over {CYCLES} cycles (short wave: {})",
+        long.trips, short.trips
+    );
+    assert!(
+        long.trip_reasons
+            .iter()
+            .all(|r| *r == TripReason::HeatBudget),
+        "only HeatBudget trips in the long wave: {:?}",
+        long.trip_reasons
+            .iter()
+            .filter(|r| **r != TripReason::HeatBudget)
+            .collect::<Vec<_>>()
+    );
     assert!(
         long.speed_m_s < short.speed_m_s,
         "long wave {:.3} mm/s must be slower than short wave {:.3} mm/s",
@@ -223,5 +261,6 @@ fn paper_long_wave_is_slower_than_short_wave() {
 fn paper_gait_same_seed_is_bit_identical() {
     let a = run_gait(1, 7);
     let b = run_gait(1, 7);
+    assert_eq!(a.trips, 0, "no safety trips: {:?}", a.trip_reasons);
     assert_eq!(a, b);
 }

@@ -273,10 +273,12 @@ suite! {
         let info = b.info();
         let cap = info.limits.max_channels_on;
         assert!(info.channels > cap, "the board must have more channels than its cap: {info:?}");
+        // 300 ms at 500 ‰ is well inside the heat budget (≈ 130 ms of its 200 ms), so the only
+        // limit the extra channel can meet is the channel budget
         for channel in 0..cap {
-            b.pulse(channel, ms(300), Duty::FULL)?;
+            b.pulse(channel, ms(300), duty(500))?;
         }
-        assert_refused(b.pulse(cap, ms(300), Duty::FULL), ErrorCode::ChannelBudget, "one channel past the cap");
+        assert_refused(b.pulse(cap, ms(300), duty(500)), ErrorCode::ChannelBudget, "one channel past the cap");
         assert_refused(b.set_limits(&limits_with(t, |l| l.max_channels_on = 1)), ErrorCode::Busy, "cap below the running channels");
         b.sleep(ms(400))?;
         assert_interlocks_held(t, &info.limits);
@@ -337,9 +339,17 @@ suite! {
     case interlock_heat_budget(t) [sim, pty, board] with TargetOptions::default() => {
         let b = t.board();
         let limits = b.info().limits;
-        b.pulse(0, ms(300), Duty::FULL)?;
-        b.sleep(ms(300 + u64::from(limits.min_cooldown_ms) + 50) + t.slack())?;
-        assert_refused(b.pulse(0, ms(300), Duty::FULL), ErrorCode::LimitExceeded, "second 300 ms pulse past the heat budget");
+        // from cold, a full-duty pulse fits while τ(1 − e^(−t/τ)) ≤ budget
+        let tau = f64::from(t.heat_tau_ms());
+        let budget = f64::from(limits.heat_budget_ms);
+        let full_duty_limit_ms = -tau * (1.0 - budget / tau).ln();
+        let too_long = full_duty_limit_ms.ceil() as u64 + 5;
+        let fits = full_duty_limit_ms.floor() as u64 - 20;
+        println!("full-duty pulse from cold: {full_duty_limit_ms:.1} ms allowed; refused {too_long} ms, run {fits} ms twice");
+        assert_refused(b.pulse(0, ms(too_long), Duty::FULL), ErrorCode::LimitExceeded, "a single pulse from cold past the heat budget");
+        b.pulse(0, ms(fits), Duty::FULL)?;
+        b.sleep(ms(fits + u64::from(limits.min_cooldown_ms) + 50) + t.slack())?;
+        assert_refused(b.pulse(0, ms(fits), Duty::FULL), ErrorCode::LimitExceeded, "second pulse past the heat budget (the first has not leaked away)");
         let done = b.closed_loop_pulse(&ClosedLoopPulse { channel: 1, target_counts: 1023, max_on_ms: 1500, duty: Duty::FULL })?;
         assert!(!done.reached, "{done:?}");
         assert!(done.on_ms < 1500, "the heat budget must end it before its cap: {done:?}");
@@ -378,7 +388,8 @@ suite! {
     case watchdog(t) [sim, pty, board] with TargetOptions::default() => {
         let b = t.board();
         b.set_limits(&limits_with(t, |l| l.watchdog_ms = 300))?;
-        b.pulse(0, ms(1500), duty(400))?;
+        // 200 ‰: the heat account's steady state is 200 ms, so a long pulse fits the budget
+        b.pulse(0, ms(1500), duty(200))?;
         let cut_at = t.device_now();
         t.faults().cut_with(meshworm_driver::CutMode::Silent);
         b.sleep(ms(900))?;
@@ -526,12 +537,15 @@ suite! {
         if done.reached {
             assert!(done.end_counts.abs_diff(done.start_counts) >= pulse.target_counts, "{done:?}");
             assert!(done.on_ms <= pulse.max_on_ms, "{done:?}");
-        } else {
-            assert!(done.on_ms + 1 >= pulse.max_on_ms, "ended early without reaching: {done:?}");
+        } else if done.on_ms + 1 < pulse.max_on_ms {
+            // at full duty the heat budget may end it first (≈ 223 ms from cold): then it says so
+            let trip = wait_trip(t, TripReason::HeatBudget, Some(0), ms(100) + t.slack());
+            assert!(trip.is_some(), "ended early without reaching and without a HeatBudget trip: {done:?}");
         }
         b.sleep(ms(u64::from(b.limits().min_cooldown_ms)) + t.slack())?;
-        // an unreachable target ends exactly at the cap (board-measured on_ms)
-        let capped = ClosedLoopPulse { channel: 1, target_counts: 1023, max_on_ms: 250, duty: Duty::FULL };
+        // an unreachable target ends exactly at the cap (board-measured on_ms); at 500 ‰ the
+        // heat account stays far below the budget for 250 ms (≈ 110 ms of 200 ms)
+        let capped = ClosedLoopPulse { channel: 1, target_counts: 1023, max_on_ms: 250, duty: duty(500) };
         let done = b.closed_loop_pulse(&capped)?;
         assert!(!done.reached, "{done:?}");
         assert!(done.on_ms.abs_diff(250) <= 1, "on for {} ms, cap 250", done.on_ms);
@@ -539,6 +553,20 @@ suite! {
             let on = spans[0].off.expect("emulator ground truth: the pulse ended") - spans[0].on;
             assert!(on.abs_diff(ms(250)) <= TICK, "emulator ground truth: on for {on:?}");
         }
+        // the same at full duty from cold: the heat budget ends it before the cap, at
+        // τ(1 − e^(−t/τ)) = budget, with SafetyTrip(HeatBudget) — the other valid end
+        let limits = b.limits();
+        let tau = f64::from(t.heat_tau_ms());
+        let budget_cut_ms = -tau * (1.0 - f64::from(limits.heat_budget_ms) / tau).ln();
+        let full = ClosedLoopPulse { channel: 2, target_counts: 1023, max_on_ms: 250, duty: Duty::FULL };
+        let done = b.closed_loop_pulse(&full)?;
+        println!("full-duty closed loop: {done:?}, budget cut expected at {budget_cut_ms:.1} ms");
+        assert!(!done.reached, "{done:?}");
+        assert!(done.on_ms < full.max_on_ms, "the heat budget ends it before its cap: {done:?}");
+        assert!((f64::from(done.on_ms) - budget_cut_ms).abs() <= 2.0, "cut at the budget ({budget_cut_ms:.1} ms): {done:?}");
+        let trip = wait_trip(t, TripReason::HeatBudget, Some(2), ms(100) + t.slack());
+        assert!(trip.is_some(), "no HeatBudget trip after {done:?}");
+        assert_interlocks_held(t, &limits);
         Ok(())
     }
 
@@ -567,7 +595,8 @@ suite! {
     /// watchdog switches everything off, and after repair a reconnect opens a session again.
     case link_cut_and_restore(t) [sim, pty, board] with TargetOptions::default() => {
         let b = t.board();
-        b.pulse(0, ms(1500), duty(400))?;
+        // 200 ‰: the heat account's steady state is 200 ms, so a long pulse fits the budget
+        b.pulse(0, ms(1500), duty(200))?;
         t.faults().cut();
         assert!(matches!(b.heartbeat(), Err(Error::Disconnected(_))));
         assert!(matches!(b.session(), SessionState::Disconnected(_)));

@@ -177,7 +177,8 @@ suite! {
     case serial_line_cut_and_restore_emulator_only(t) [sim] with TargetOptions::default() => {
         let b = t.board();
         let watchdog = ms(u64::from(b.limits().watchdog_ms));
-        b.pulse(0, ms(1800), Duty::from_permille(300).unwrap())?;
+        // 200 ‰: the heat account's steady state is 200 ms, so a long pulse fits the budget
+        b.pulse(0, ms(1800), Duty::from_permille(200).unwrap())?;
         let cut_at = t.device_now().unwrap();
         cut_line(t, true);
         let result = b.heartbeat();
@@ -220,6 +221,11 @@ suite! {
         b.reconnect()?;
         let counters = b.counters()?;
         assert!(counters.executed <= 2, "a fresh firmware: {counters:?}");
+        // The fresh firmware's heat accounts start cold, but the coils are still warm from the
+        // gait before the brown-out: the host lets them cool for one gait period before it
+        // restarts the gait (restarting at once would drive segment 0 past the 200 ms budget
+        // in the ground-truth account).
+        b.sleep(ms(u64::from(gait.period_ms)))?;
         b.start_gait(&gait)?;
         let restarted_at = t.device_now().unwrap();
         b.sleep(ms(2400))?;
@@ -248,7 +254,8 @@ suite! {
         println!("seed {seed} (replay: MESHWORM_SEED={seed})");
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let b = t.board();
-        b.pulse(0, ms(400), Duty::FULL)?;
+        // 400 ms at 500 ‰ fits the heat budget (≈ 165 ms of 200 ms)
+        b.pulse(0, ms(400), Duty::from_permille(500).unwrap())?;
         let before = lock_sim(t.sim().unwrap()).firmware_counters();
         let mut flood = Vec::new();
         let n: u16 = 200;
