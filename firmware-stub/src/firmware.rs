@@ -106,6 +106,16 @@ impl Channel {
         }
     }
 
+    /// An off channel that may still be hot: its account at `heat`, its off-time starting now.
+    const fn warm(now: Millis, heat: u32) -> Channel {
+        Channel {
+            heat,
+            edge: now,
+            on_ms: 0,
+            bits: 0,
+        }
+    }
+
     const fn duty(&self) -> u16 {
         self.bits & DUTY_MASK
     }
@@ -446,14 +456,28 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     /// Starts the firmware: every gate off, the limits of `config` (each clamped to its cap)
     /// in force, no session, and a [`Uplink::Booted`] event with `cause` queued. A gate error
     /// here queues a [`TripReason::HardwareFault`] trip after the `Booted` event.
+    ///
+    /// After any reset but a power-on ([`ResetCause::BrownOut`], [`ResetCause::Watchdog`],
+    /// [`ResetCause::External`]) the coils may still be hot from before the reset, and the
+    /// firmware has lost their heat accounts: it then assumes the worst and starts every
+    /// channel's account *at* the heat budget (and its cool-down at `now`), so drive comes back
+    /// only as the account leaks (a 200 ms full-duty pulse is admitted again after ≈ 2.4 s at
+    /// the defaults). After a power-on the coils are taken to be cold.
     pub fn new(gates: [G; N], adc: A, config: Config, now: Millis, cause: ResetCause) -> Self {
         let () = Self::CHANNEL_COUNT_OK;
         let limits = clamp(&config.limits, &config.caps);
+        let channel = match cause {
+            ResetCause::PowerOn => Channel::off(now),
+            ResetCause::BrownOut | ResetCause::Watchdog | ResetCause::External => Channel::warm(
+                now,
+                u32::from(limits.heat_budget_ms).saturating_mul(HEAT_ONE_MS),
+            ),
+        };
         let mut firmware = Firmware {
             gates,
             adc,
             state: State {
-                channels: [Channel::off(now); N],
+                channels: [channel; N],
                 limits,
                 config,
                 counters: Counters::default(),

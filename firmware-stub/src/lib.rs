@@ -92,7 +92,9 @@
 //!   with the same trip if less than [`gait::MIN_CLIPPED_PULSE_MS`] of headroom is left, while
 //!   the gait goes on; lowering the budget mid-pulse cuts at the new budget. The account never
 //!   exceeds the budget, which bounds the wire's temperature rise to `(B/τ)·I²R/(hA)` for any
-//!   request sequence (derivation in [`heat`] and [`Config::ATMEGA88PA_CAPS`]).
+//!   request sequence (derivation in [`heat`] and [`Config::ATMEGA88PA_CAPS`]). The bound
+//!   also holds across resets: after any reset but a power-on the coils may still be hot, so
+//!   [`Firmware::new`] starts every account at the budget.
 //! * **cool-down** `min_cooldown_ms` from a channel's last switch-off (`Nack(CoolingDown)`;
 //!   skipped gait pulse: `SafetyTrip{Cooldown}`). A gait whose own schedule would break it is
 //!   refused at `StartGait`.

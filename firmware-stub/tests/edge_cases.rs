@@ -201,3 +201,48 @@ fn wrapping_clock_keeps_exact_ticks() {
         Some((149, 1000))
     );
 }
+
+/// After a brown-out the coils may still be hot and the heat accounts are lost: the firmware
+/// starts every account at the budget, so drive comes back only as the account leaks.
+#[test]
+fn a_warm_reset_starts_every_heat_account_at_the_budget() {
+    for (cause, refused_at_boot) in [
+        (ResetCause::PowerOn, false),
+        (ResetCause::BrownOut, true),
+        (ResetCause::Watchdog, true),
+        (ResetCause::External, true),
+    ] {
+        let mut bench = Bench::<8>::board();
+        let gates: [FakeGate; 8] = std::array::from_fn(|index| FakeGate {
+            hw: bench.hw.clone(),
+            index,
+        });
+        let adc = FakeAdc {
+            hw: bench.hw.clone(),
+        };
+        bench.fw = Firmware::new(gates, adc, Config::ATMEGA88PA, Millis(0), cause);
+        assert!(matches!(bench.request(0, &hello()), Uplink::HelloReply(_)));
+        let budget = f32::from(Config::ATMEGA88PA.limits.heat_budget_ms);
+        let account = bench.fw.heat_account_ms(0, Millis(0)).unwrap();
+        assert_eq!(
+            account,
+            if refused_at_boot { budget } else { 0.0 },
+            "{cause:?}"
+        );
+        // past the cool-down (which also starts at a warm boot), the heat account still refuses
+        let reply = bench.request(150, &pulse_at(0, 200, 1000));
+        if refused_at_boot {
+            assert_eq!(reply, Uplink::Nack(ErrorCode::LimitExceeded), "{cause:?}");
+            assert!(!bench.on(0));
+            // 2.5 s later the account has leaked to 200·e^(−2.5) ≈ 16 ms: a 200 ms pulse fits.
+            assert_eq!(
+                bench.request(2500, &pulse_at(0, 200, 1000)),
+                Uplink::Ack,
+                "{cause:?}"
+            );
+            assert!(bench.on(0));
+        } else {
+            assert_eq!(reply, Uplink::Ack);
+        }
+    }
+}
