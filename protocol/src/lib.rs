@@ -46,6 +46,7 @@ extern crate std;
 
 pub mod frame;
 pub mod message;
+pub mod samples;
 pub mod version;
 
 pub use frame::{
