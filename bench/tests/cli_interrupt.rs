@@ -1,6 +1,8 @@
 //! Ctrl-C stops the running experiment, switches every channel off and exits non-zero.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
+mod support;
+
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -72,23 +74,10 @@ fn ctrl_c_stops_a_long_recording_and_exits_non_zero() {
 #[test]
 fn ctrl_c_over_a_serial_port_leaves_every_channel_off() {
     let dir = tempfile::tempdir().unwrap();
-    let mut server = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
-        .arg("--out")
-        .arg(dir.path().join("server"))
-        .args(["--quiet", "serve", "--speed", "1", "--for-s", "60"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let path = line
-        .trim()
-        .strip_prefix("pty: ")
-        .expect("pty line")
-        .to_string();
+    let (mut server, path) = support::serve(
+        dir.path(),
+        &["--out", "server", "serve", "--speed", "1", "--for-s", "60"],
+    );
 
     // a gait of many cycles, interrupted while it runs
     let mut gait = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))

@@ -38,27 +38,11 @@ fn serve_rejects_bad_options() {
 /// emulator served on a PTY by another bench process.
 #[test]
 fn commands_run_unchanged_over_a_serial_port() {
-    use std::io::{BufRead, BufReader};
-    use std::process::{Command, Stdio};
-
     let dir = tempfile::tempdir().unwrap();
-    let mut server = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
-        .arg("--out")
-        .arg(dir.path().join("server"))
-        .args(["--quiet", "serve", "--speed", "1", "--for-s", "60"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let path = line
-        .trim()
-        .strip_prefix("pty: ")
-        .expect("pty line")
-        .to_string();
+    let (mut server, path) = support::serve(
+        dir.path(),
+        &["--out", "server", "serve", "--speed", "1", "--for-s", "60"],
+    );
 
     let out = bench(dir.path())
         .args(["--json", "--port", &path, "info"])
@@ -106,4 +90,52 @@ fn commands_run_unchanged_over_a_serial_port() {
         v["energy_j"].is_null(),
         "no ground truth over a serial port: {v}"
     );
+}
+
+/// A board that vanishes midway (the served emulator stops after 3 s of an 18 s gait): the run
+/// fails with one line that says when the board's watchdog switches its channels off and where
+/// the telemetry received up to then is kept, and that file holds it.
+#[test]
+fn a_board_lost_midway_keeps_the_partial_data_and_says_when_its_channels_go_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut server, path) = support::serve(
+        dir.path(),
+        &["--out", "server", "serve", "--speed", "1", "--for-s", "3"],
+    );
+    let out_dir = dir.path().join("gait");
+    let gait = bench(&out_dir)
+        .args([
+            "--port",
+            &path,
+            "gait",
+            "--cycles",
+            "5",
+            "--settle-cycles",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let _ = server.kill();
+    let _ = server.wait();
+
+    let stderr = String::from_utf8_lossy(&gait.stderr);
+    assert!(!gait.status.success(), "the run cannot succeed: {stderr}");
+    assert!(
+        stderr.contains("watchdog switches every channel off"),
+        "{stderr}"
+    );
+    let partial = out_dir.join("short-wave_sensors_partial.csv");
+    assert!(
+        stderr.contains(&partial.display().to_string()),
+        "the error names the kept file: {stderr}"
+    );
+    let text = std::fs::read_to_string(&partial).unwrap();
+    let rows = text.lines().count() - 1;
+    assert!(
+        rows >= 10,
+        "telemetry at 20 ms for about 3 s is kept: {rows} rows"
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["status"], "failed", "{run}");
 }

@@ -7,13 +7,12 @@
 mod support;
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
 
 use meshworm_sim::scene::Scene;
 use serde_json::Value;
 use support::bench;
+use support::serve;
 
 /// The tests of this file run one at a time: two of them pace an emulator to the wall clock
 /// over a PTY, and sub-millisecond timing matters to the fit (see docs/recording.md, Fit).
@@ -147,29 +146,6 @@ fn a_recording_reads_back_with_message_counts_equal_to_the_session_counters() {
         r["agreement"]["replies"], r["agreement"]["replies_agree"],
         "{r}"
     );
-}
-
-/// A served emulator (`meshworm-bench serve`, the same `meshworm_sim::serve::PtyServer` as
-/// `meshworm-sim serve`): its process and PTY path.
-fn serve(dir: &Path, args: &[&str]) -> (Child, String) {
-    let mut server = Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
-        .arg("--quiet")
-        .args(args)
-        .current_dir(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let path = line
-        .trim()
-        .strip_prefix("pty: ")
-        .expect("pty line")
-        .to_string();
-    (server, path)
 }
 
 #[test]

@@ -18,6 +18,7 @@ use serde_json::{Value, json};
 use super::Context;
 use crate::cli::{GaitArgs, GaitMode, GaitParams};
 use crate::hall::HallLaw;
+use crate::output::partial::PartialData;
 use crate::output::table::{num, rel_diff};
 use crate::output::{Chart, Csv, Output, Series, Table};
 use crate::stats;
@@ -392,7 +393,7 @@ pub fn run_gait(target: &Target, spec: &GaitSpec, out: &Output, what: &str) -> R
         }
         anyhow::Ok(())
     };
-    target.wait(total, Duration::from_millis(100), |t| {
+    let waited = target.wait(total, Duration::from_millis(100), |t| {
         collect(t, &mut sensors, &mut events)?;
         let elapsed = t.now().saturating_sub(start);
         bar.set_position(elapsed.as_millis() as u64);
@@ -403,16 +404,41 @@ pub fn run_gait(target: &Target, spec: &GaitSpec, out: &Output, what: &str) -> R
             ));
         }
         Ok(())
-    })?;
+    });
     bar.finish_and_clear();
-    let _ = target.board.stop_gait();
-    if sensor_count > 0 {
-        target
-            .board
-            .unsubscribe()
-            .context("cannot stop telemetry")?;
+    // A board lost (or Ctrl-C) midway: the telemetry received so far is kept.
+    let stopped_early = |error: anyhow::Error, sensors: &SensorTrace| {
+        let partial = GaitRun {
+            spec: spec.clone(),
+            sensors: sensors.clone(),
+            truth: None,
+            pulses: 0,
+            events: Vec::new(),
+            hall: hall.clone(),
+            hall_mm_per_unit,
+            target: target.description.clone(),
+        };
+        PartialData::wrap(
+            error,
+            format!("{}_sensors", spec.label),
+            partial.sensors_csv(),
+            sensors.t_s.len(),
+            sensors.t_s.last().copied(),
+        )
+    };
+    if let Err(error) = waited {
+        return Err(stopped_early(error, &sensors));
     }
-    collect(target, &mut sensors, &mut events)?;
+    let _ = target.board.stop_gait();
+    let finished = if sensor_count > 0 {
+        target.board.unsubscribe().context("cannot stop telemetry")
+    } else {
+        Ok(())
+    }
+    .and_then(|()| collect(target, &mut sensors, &mut events));
+    if let Err(error) = finished {
+        return Err(stopped_early(error, &sensors));
+    }
     let truth = target
         .sim
         .as_ref()
@@ -582,9 +608,8 @@ impl GaitRun {
         summary
     }
 
-    /// Writes the CSV files and plots under names starting with `stem`; `figs` names the
-    /// paper's figures for the lengths and motion plots, e.g. ("fig14", "fig15").
-    pub fn write(&self, out: &Output, stem: &str, figs: (&str, &str)) -> Result<()> {
+    /// The telemetry as a table: time, channels on, and each hall sensor's counts and δ.
+    pub fn sensors_csv(&self) -> Csv {
         let n = self.hall.len();
         let mut header = vec![
             "t_s".to_string(),
@@ -607,7 +632,14 @@ impl GaitRun {
             }));
             csv.push(&row);
         }
-        out.csv(&format!("{stem}_sensors"), &csv)?;
+        csv
+    }
+
+    /// Writes the CSV files and plots under names starting with `stem`; `figs` names the
+    /// paper's figures for the lengths and motion plots, e.g. ("fig14", "fig15").
+    pub fn write(&self, out: &Output, stem: &str, figs: (&str, &str)) -> Result<()> {
+        let n = self.hall.len();
+        out.csv(&format!("{stem}_sensors"), &self.sensors_csv())?;
 
         let segs = usize::from(self.spec.gait.segments);
         let lengths_title = format!("Segment lengths, {} ({})", self.spec.label, figs.0);

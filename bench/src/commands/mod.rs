@@ -22,6 +22,7 @@ use anyhow::Result;
 use crate::args::Invocation;
 use crate::cli::{Cli, Command, GlobalArgs};
 use crate::output::Output;
+use crate::output::partial::PartialData;
 use crate::output::provenance::{Run, Status};
 use crate::usage::usage;
 
@@ -104,6 +105,8 @@ pub fn run(cli: Cli, invocation: Invocation) -> Result<()> {
         }
         None => result,
     };
+    // A run that stopped early keeps what it had recorded, and says where.
+    let result = result.map_err(|error| keep_partial(&ctx.out, error));
     let (status, error) = match &result {
         Ok(()) => (Status::Ok, None),
         Err(e)
@@ -117,6 +120,30 @@ pub fn run(cli: Cli, invocation: Invocation) -> Result<()> {
     let written = ctx.out.write_run_json(status, error.as_deref());
     result?;
     written.map(|_| ())
+}
+
+/// Writes the partial data `error` carries (if any) and names the file in the error.
+fn keep_partial(out: &Output, error: anyhow::Error) -> anyhow::Error {
+    let Some(partial) = PartialData::find(&error) else {
+        return error;
+    };
+    let until = partial
+        .until_s
+        .map(|t| format!(" up to t = {t:.3} s"))
+        .unwrap_or_default();
+    let line = match out.csv(&partial.file_stem(), &partial.csv) {
+        Ok(path) => format!(
+            "the {} samples recorded{until} are kept in {}",
+            partial.samples,
+            path.display()
+        ),
+        Err(e) => format!(
+            "the {} samples recorded{until} could not be kept: {}",
+            partial.samples,
+            crate::one_line(&e)
+        ),
+    };
+    error.context(line)
 }
 
 fn dispatch(ctx: &Context, command: &Command) -> Result<()> {

@@ -16,6 +16,7 @@ use super::Context;
 use super::gait::{duty_from_fraction, duty_text, finite, hall_laws};
 use crate::cli::{DriveArgs, PulseArgs};
 use crate::hall::HallLaw;
+use crate::output::partial::keep_on_error;
 use crate::output::table::num;
 use crate::output::{Csv, Output, Table};
 use crate::target::{Target, TelemetryDrain, check_samples, summarize_events};
@@ -223,19 +224,37 @@ pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
         }
     };
     // Drained every 100 ms of device time, so the driver's ring never overflows.
-    target.wait(
-        Duration::from_millis(u64::from(spec.record_ms)),
-        Duration::from_millis(100),
-        |t| {
-            collect(drain.take(t)?);
+    let recorded = target
+        .wait(
+            Duration::from_millis(u64::from(spec.record_ms)),
+            Duration::from_millis(100),
+            |t| {
+                collect(drain.take(t)?);
+                Ok(())
+            },
+        )
+        .and_then(|()| target.board.unsubscribe().context("cannot stop telemetry"))
+        .and_then(|()| {
+            collect(drain.take(target)?);
             Ok(())
+        });
+    // A board lost (or Ctrl-C) midway: the hall readings received so far are kept.
+    keep_on_error(
+        recorded,
+        &format!("pulse_ch{}_sensor", spec.channel),
+        || {
+            let mut csv = Csv::new(&["t_s", "hall_counts", "hall_delta", "channels_on_mask"]);
+            for ((t, &c), &mask) in t_s.iter().zip(&counts).zip(&channels_on_mask) {
+                csv.push(&[
+                    *t,
+                    f64::from(c),
+                    hall.deflection(f64::from(c)),
+                    f64::from(mask),
+                ]);
+            }
+            (csv, t_s.len(), t_s.last().copied())
         },
     )?;
-    target
-        .board
-        .unsubscribe()
-        .context("cannot stop telemetry")?;
-    collect(drain.take(target)?);
     let events = target.board.take_events();
     let ch = usize::from(spec.channel);
     let truth = target

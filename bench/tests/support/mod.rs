@@ -66,3 +66,29 @@ pub fn num(v: &serde_json::Value, key: &str) -> f64 {
         .as_f64()
         .unwrap_or_else(|| panic!("`{key}` is not a number in {v}"))
 }
+
+/// A served emulator (`meshworm-bench --quiet ARGS`, ARGS ending in `serve …`) started in
+/// `dir`: its process and the PTY path it printed.
+pub fn serve(dir: &Path, args: &[&str]) -> (std::process::Child, String) {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+
+    let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_meshworm-bench"))
+        .arg("--quiet")
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let path = line
+        .trim()
+        .strip_prefix("pty: ")
+        .expect("pty line")
+        .to_string();
+    (server, path)
+}
