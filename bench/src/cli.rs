@@ -116,8 +116,8 @@ pub struct DriveArgs {
     /// Drive level as a PWM duty fraction in (0, 1] (1 = full drive).
     #[arg(long, value_name = "D", value_parser = args::duty)]
     pub duty: Option<f64>,
-    /// Drive level as a coil current in mA (converted to a duty with the full-duty current of
-    /// the scene, or --full-scale-ma on a board).
+    /// Drive level as a coil current in mA (converted to a duty with the full-duty current:
+    /// --full-scale-ma, the scene's, or the one the board is provisioned for).
     #[arg(long, value_name = "I", value_parser = args::positive)]
     pub current_ma: Option<f64>,
 }
@@ -134,7 +134,8 @@ pub struct PulseArgs {
     /// Drive level (required: --duty or --current-ma).
     #[command(flatten)]
     pub drive: DriveArgs,
-    /// Coil current at full duty in mA, for --current-ma on a board (the emulator knows it).
+    /// Coil current at full duty in mA, for --current-ma (default: the scene's, or the
+    /// board's provisioned drive current).
     #[arg(long, value_name = "I", value_parser = args::positive)]
     pub full_scale_ma: Option<f64>,
     /// How long to record the response after the pulse starts, in ms (default: pulse + 3000;
@@ -231,7 +232,8 @@ pub struct SweepArgs {
     /// How long to record each run in ms.
     #[arg(long, value_name = "MS", default_value_t = 4000, value_parser = args::ms_u32)]
     pub record_ms: u32,
-    /// Coil current at full duty in mA, on a board (the emulator knows it).
+    /// Coil current at full duty in mA (default: the scene's, or the board's provisioned
+    /// drive current).
     #[arg(long, value_name = "I", value_parser = args::positive)]
     pub full_scale_ma: Option<f64>,
 }
@@ -265,8 +267,8 @@ pub struct PaperArgs {
     /// Calibration iterations.
     #[arg(long, value_name = "N", default_value_t = 20, value_parser = args::iterations)]
     pub iterations: u32,
-    /// On a board: the coil current at full duty in mA, for Fig. 12's drive levels (the
-    /// emulator knows it from the scene).
+    /// The coil current at full duty in mA, for Fig. 12's drive levels (default: the scene's,
+    /// or the board's provisioned drive current).
     #[arg(long, value_name = "I", value_parser = args::positive)]
     pub full_scale_ma: Option<f64>,
     /// On a board: the drive duty (0, 1] of the Fig. 19 calibration (the emulator takes the

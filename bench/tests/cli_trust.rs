@@ -189,6 +189,15 @@ fn perf_refuses_a_port_instead_of_ignoring_it() {
     assert!(e.contains("perf") && e.contains("--port"), "{e}");
 }
 
+/// A board `paper` takes minutes: an option it needs on a board is asked for before anything
+/// runs, not after the first experiments.
+#[test]
+fn paper_on_a_board_asks_for_its_calibration_drive_before_running() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = exits(dir.path(), &["--port", "/dev/ttyUSB0", "paper"], 2);
+    assert!(e.contains("--calibration-duty"), "{e}");
+}
+
 #[test]
 fn global_options_are_shown_once() {
     let dir = tempfile::tempdir().unwrap();

@@ -239,6 +239,13 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
 
 /// Runs `paper`.
 pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
+    // Checked before anything runs (a board `paper` takes minutes).
+    if ctx.global.port.is_some() && args.calibration_duty.is_none() {
+        crate::bail_usage!(
+            "paper on a board needs --calibration-duty D (the drive level of the Fig. 19 trial \
+             pulses; the emulator takes its scene's)"
+        );
+    }
     let started = Instant::now();
     let run = measure(ctx, args)?;
     let short = run.short.summary();

@@ -22,14 +22,19 @@ use crate::output::{Csv, Output, Table};
 use crate::target::{Target, TelemetryDrain, check_samples, summarize_events};
 use crate::{bail_usage, usage::usage};
 
-/// The full-duty coil current (A) of a target: the scene's supply on the emulator, or
-/// `--full-scale-ma` on a board.
+/// The full-duty coil current (A) of a target: `--full-scale-ma` when given, else the scene's
+/// supply on the emulator, else the drive current the board is provisioned for (its
+/// `Provisioning`; 0 there means the board does not say).
 pub fn full_scale_a(target: &Target, full_scale_ma: Option<f64>) -> Option<f64> {
     full_scale_ma.map(|ma| ma / 1000.0).or_else(|| {
         target
             .scene()
             .and_then(|s| s.supply.as_ref())
             .map(|s| s.current_a)
+            .or_else(|| {
+                let ma = target.board.provisioning().drive_current_ma;
+                (ma > 0).then(|| f64::from(ma) / 1000.0)
+            })
     })
 }
 
@@ -62,7 +67,7 @@ pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>
         (None, Some(ma)) => {
             let full = full_scale_a(target, full_scale_ma).ok_or_else(|| {
                 usage(
-                    "--current-ma needs --full-scale-ma on a board (the coil current at full duty)",
+                    "--current-ma needs --full-scale-ma: this board does not report its coil current at full duty",
                 )
             })?;
             duty_for_current(ma / 1000.0, full).map_err(|e| usage(e.to_string()))

@@ -176,7 +176,7 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
     let info = probe.info();
     super::pulse::check_channel(args.channel, info.channels, info.adc_channels)?;
     let full = full_scale_a(&probe, args.full_scale_ma).ok_or_else(|| {
-        usage("sweep needs the coil current at full duty: --full-scale-ma on a board")
+        usage("sweep needs the coil current at full duty: --full-scale-ma (this board does not report it)")
     })?;
     let limits = probe.board.limits();
     let mut plan = Vec::new();
