@@ -265,14 +265,20 @@ pub struct PaperArgs {
 /// `accuracy` options.
 #[derive(Debug, Args, Clone)]
 pub struct AccuracyArgs {
-    /// Scenes to run (built-in names or files; comma separated); `--sim SCENE` runs just that one.
-    #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "stiff".to_string(), "worm-100".to_string()])]
+    /// Scenes (built-in names or files; `stiff-k1e6` / `stiff-k1e7` are `stiff` with that rate
+    /// constant; comma separated); `--sim SCENE` runs just that one.
+    #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "stiff".to_string(), "stiff-k1e6".to_string(), "stiff-k1e7".to_string(), "worm-100".to_string(), "thin-wire".to_string()])]
     pub scenes: Vec<String>,
-    /// Integration methods (comma separated: exponential, rk4).
-    #[arg(long, value_delimiter = ',', default_values_t = ["exponential".to_string(), "rk4".to_string()])]
+    /// Methods (comma separated: exprb43, exp-euler, rk4, diffsol-bdf, diffsol-esdirk34,
+    /// diffsol-tr-bdf2).
+    #[arg(long, value_delimiter = ',', default_values_t = ["exprb43".to_string(), "exp-euler".to_string(), "rk4".to_string(), "diffsol-bdf".to_string(), "diffsol-esdirk34".to_string(), "diffsol-tr-bdf2".to_string()])]
     pub methods: Vec<String>,
-    /// Fixed step sizes in ms (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = [10.0, 3.0, 1.0, 0.3, 0.1], value_parser = args::positive)]
+    /// Relative tolerances of the error-controlled methods (comma separated; the scene's own
+    /// is added).
+    #[arg(long, value_delimiter = ',', default_values_t = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10], value_parser = args::positive)]
+    pub tolerances: Vec<f64>,
+    /// Steps of the fixed-step methods in ms (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [10.0, 1.0, 0.1, 0.03, 0.01, 0.003], value_parser = args::positive)]
     pub steps_ms: Vec<f64>,
     /// Simulated time per run in seconds (a short-wave gait drives the coils).
     #[arg(long, value_name = "S", default_value_t = 2.5, value_parser = args::positive)]
@@ -280,6 +286,9 @@ pub struct AccuracyArgs {
     /// Repeats per configuration (the minimum wall time is reported).
     #[arg(long, value_name = "N", default_value_t = 3, value_parser = args::repeats)]
     pub repeats: u32,
+    /// Leave out the production rows (the whole robot through the world).
+    #[arg(long)]
+    pub no_production: bool,
 }
 
 /// `serve` options.

@@ -10,6 +10,7 @@
 mod args;
 mod cli;
 mod commands;
+mod experiments;
 mod hall;
 mod interrupt;
 mod output;

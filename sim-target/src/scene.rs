@@ -46,6 +46,7 @@ const BUILTIN: &[(&str, &str)] = &[
         include_str!("../scenes/max-contraction.toml"),
     ),
     ("pwm-switched", include_str!("../scenes/pwm-switched.toml")),
+    ("thin-wire", include_str!("../scenes/thin-wire.toml")),
 ];
 
 /// Names of the built-in scenes (the first, `paper`, is the default).
@@ -63,6 +64,7 @@ const BUILTIN_NAMES: &[&str] = &[
     "pulse-1ms",
     "max-contraction",
     "pwm-switched",
+    "thin-wire",
 ];
 
 /// Why a scene could not be loaded.
@@ -467,11 +469,34 @@ impl Default for MeshThermalSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum MethodSpec {
-    /// Exponential Rosenbrock–Euler (default; exact on the linear thermal part).
+    /// Error-controlled exponential Rosenbrock pair exprb43 (default; exact on the linear
+    /// thermal part, stable for any step).
     #[default]
-    Exponential,
-    /// Classical fixed-step RK4 (the comparison method).
+    Exprb43,
+    /// Fixed-step exponential Rosenbrock–Euler (comparison; the former default), with
+    /// `max_temperature_step_k` sub-steps.
+    ExpEuler,
+    /// Classical fixed-step RK4 (comparison).
     Rk4,
+}
+
+/// Absolute tolerances of the error-controlled method, per unit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AtolSpec {
+    /// Wire temperature (K).
+    pub temperature_k: f64,
+    /// Martensite fraction.
+    pub fraction: f64,
+}
+
+impl Default for AtolSpec {
+    fn default() -> Self {
+        Self {
+            temperature_k: 1e-3,
+            fraction: 1e-6,
+        }
+    }
 }
 
 /// Numerical settings.
@@ -480,14 +505,21 @@ pub enum MethodSpec {
 pub struct NumericsSpec {
     /// Integrator.
     pub method: MethodSpec,
-    /// Largest step (s); `advance` also stops at every call boundary (switch).
+    /// Relative tolerance of the error-controlled method (weighted max norm of its embedded
+    /// estimate, per step).
+    pub rtol: f64,
+    /// Absolute tolerances, per unit.
+    pub atol: AtolSpec,
+    /// Step cap (s): no coil step is longer (the error-controlled method needs none: the
+    /// default only bounds how far a step may run ahead). The fixed-step methods' step.
     pub max_step_s: f64,
-    /// Largest temperature change of one thermal sub-step (K); `None` = no sub-stepping.
+    /// Largest temperature change of one exp-Euler sub-step (K); `None` = no sub-stepping.
     pub max_temperature_step_k: Option<f64>,
-    /// Largest change of any martensite fraction over one outer (mechanics and ground) step;
-    /// `None` (or 1, which cannot bind; a child scene uses it to switch off an inherited limit)
-    /// = fixed outer steps of `max_step_s`. Thermal sub-steps are limited separately.
-    pub max_fraction_step: Option<f64>,
+    /// The mechanics (coil force, tendons, ground) is re-solved when some martensite
+    /// fraction has moved by this much since the last solve, at the instant it does (located
+    /// inside the coil's step). Readings in between (ground truth, hall sensors) solve it
+    /// afresh at the current fractions without moving the ground's history.
+    pub fraction_tolerance: f64,
     /// Newton tolerance of the mechanics (relative to the tendon length).
     pub newton_tolerance: f64,
     /// Newton iteration cap.
@@ -497,10 +529,12 @@ pub struct NumericsSpec {
 impl Default for NumericsSpec {
     fn default() -> Self {
         Self {
-            method: MethodSpec::Exponential,
-            max_step_s: 1e-3,
+            method: MethodSpec::Exprb43,
+            rtol: 1e-5,
+            atol: AtolSpec::default(),
+            max_step_s: 1.0,
             max_temperature_step_k: Some(0.5),
-            max_fraction_step: None,
+            fraction_tolerance: 0.02,
             newton_tolerance: 1e-13,
             newton_max_iterations: 40,
         }
@@ -953,10 +987,20 @@ impl Scene {
         {
             return err("numerics.max_temperature_step_k", "must be positive");
         }
-        if let Some(k) = n.max_fraction_step
-            && !(k.is_finite() && k > 0.0 && k <= 1.0)
+        if !(n.rtol.is_finite() && n.rtol > 0.0 && n.rtol < 1.0) {
+            return err("numerics.rtol", "must be within (0, 1)");
+        }
+        if !(n.atol.temperature_k.is_finite() && n.atol.temperature_k > 0.0) {
+            return err("numerics.atol.temperature_k", "must be positive");
+        }
+        if !(n.atol.fraction.is_finite() && n.atol.fraction > 0.0) {
+            return err("numerics.atol.fraction", "must be positive");
+        }
+        if !(n.fraction_tolerance.is_finite()
+            && n.fraction_tolerance > 0.0
+            && n.fraction_tolerance <= 1.0)
         {
-            return err("numerics.max_fraction_step", "must be within (0, 1]");
+            return err("numerics.fraction_tolerance", "must be within (0, 1]");
         }
         if !(n.newton_tolerance.is_finite() && n.newton_tolerance > 0.0) {
             return err("numerics.newton_tolerance", "must be positive");

@@ -1,80 +1,66 @@
-//! Error against run time: sweeps run, references agree, errors shrink with the step, the
-//! default method stays stable where RK4 blows up.
+//! Error against run time: the reference agrees with an independent fixed-step run, the
+//! default method meets its tolerance on every stiffness, the error shrinks with the tolerance,
+//! and RK4 fails where the problem is stiff.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use meshworm_sim::numerics::{Method, accuracy::run_sweep};
+use meshworm_sim::numerics::Method;
+use meshworm_sim::numerics::accuracy::{Drive, Reference, compare, run_coils};
 use meshworm_sim::scene::Scene;
 
-fn print(rows: &[meshworm_sim::numerics::accuracy::AccuracyRow]) {
-    for r in rows {
-        println!(
-            "{:>6} {:<22} h={:<7} stable={} final={:.2e} L2={:.2e} Linf={:.2e} ref={} dis={:.1e} wall={:.2e}s steps={} f={} J={} fact={}",
-            r.scene,
-            r.method,
-            r.step_s,
-            r.stable,
-            r.final_error,
-            r.l2_error,
-            r.linf_error,
-            r.reference,
-            r.reference_disagreement,
-            r.wall_time_s,
-            r.steps,
-            r.derivative_evaluations,
-            r.jacobian_evaluations,
-            r.factorisations
-        );
-        for v in &r.variables {
-            println!(
-                "        {:<12} final={:.2e} L2={:.2e} Linf={:.2e}",
-                v.variable, v.final_error, v.l2_error, v.linf_error
-            );
-        }
+fn stiff_with(k: f64) -> Scene {
+    let mut scene = Scene::builtin("stiff").unwrap();
+    scene.phase.as_mut().unwrap().rate_per_s = k;
+    scene.name = format!("stiff-k{k:e}");
+    scene
+}
+
+#[test]
+fn paper_reference_agrees_with_rk4_and_the_default_converges() {
+    let scene = Scene::builtin("paper").unwrap();
+    let drive = Drive::gait(&scene, 2.5);
+    let reference = Reference::build(&scene, &drive).unwrap();
+    let mut rk4 = reference.settings_at(&scene, 1e-4);
+    rk4.method = Method::Rk4;
+    rk4.max_step_s = 2e-5;
+    let r = run_coils(&scene, &drive, &rk4, &|| false).unwrap();
+    let e = compare(&r.trajectory, &reference);
+    println!("paper: RK4 at 20 µs against the reference: {:.2e}", e.worst());
+    assert!(e.worst() < 1e-6, "{e:?}");
+    let mut last = f64::INFINITY;
+    for rtol in [1e-3, 1e-5, 1e-7] {
+        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, rtol), &|| false).unwrap();
+        let e = compare(&run.trajectory, &reference).worst();
+        println!("paper exprb43 rtol {rtol:e}: {e:.2e} ({} steps, {} rejected) {:?}", run.counters.steps, run.counters.rejected_steps, compare(&run.trajectory, &reference).max);
+        assert!(e < 10.0 * rtol, "rtol {rtol}: error {e}");
+        assert!(e < last);
+        last = e;
     }
 }
 
 #[test]
-fn paper_sweep_converges_and_references_agree() {
-    let scene = Scene::builtin("paper").unwrap();
-    let exp = run_sweep(&scene, Method::Exponential, &[1e-4, 1e-3, 1e-2, 1e-1], 2.5).unwrap();
-    print(&exp);
-    assert!(exp.iter().all(|r| r.stable));
-    assert!(
-        exp[0].reference_disagreement < 1e-3,
-        "references disagree: {}",
-        exp[0].reference_disagreement
-    );
-    assert!(exp[0].l2_error < exp[1].l2_error && exp[1].l2_error < exp[2].l2_error);
-    assert!(exp[1].l2_error < 1e-2);
-    let rk4 = run_sweep(&scene, Method::Rk4, &[1e-4, 1e-3], 2.5).unwrap();
-    print(&rk4);
-    // RK4 reaches the references' own disagreement at these steps.
-    assert!(rk4.iter().all(|r| r.stable && r.l2_error < 1e-3));
-    let json = serde_json_like(&exp[0]);
-    assert!(json.contains("exp-rosenbrock-euler"));
-}
-
-#[test]
-fn stiff_sweep_default_is_stable_rk4_is_not() {
-    let scene = Scene::builtin("stiff").unwrap();
-    let exp = run_sweep(&scene, Method::Exponential, &[1e-4, 1e-3, 1e-2, 1e-1], 2.5).unwrap();
-    print(&exp);
-    assert!(exp.iter().all(|r| r.stable));
-    // In the band the fast eigenvalue is ≈ −k·(1 + L·|∂ξ_eq/∂T|/c) ≈ −2e5 1/s: RK4 needs
-    // h ≲ 14 µs there. At 10 µs it agrees with the references; at 1 ms it blows up.
-    let rk4 = run_sweep(&scene, Method::Rk4, &[1e-5, 1e-3], 2.5).unwrap();
-    print(&rk4);
-    assert!(
-        rk4[0].stable && rk4[0].linf_error < 1e-3,
-        "RK4 inside its stability limit"
-    );
-    assert!(
-        !rk4[1].stable || rk4[1].linf_error > 1e-1,
-        "RK4 at h·k = 50 must fail"
-    );
-}
-
-/// Minimal check that the row serialises (serde::Serialize) without pulling a JSON crate.
-fn serde_json_like(row: &meshworm_sim::numerics::accuracy::AccuracyRow) -> String {
-    format!("{row:?}")
+fn the_default_meets_its_tolerance_up_to_k_1e7_and_rk4_fails_there() {
+    for k in [5e4, 1e6, 1e7] {
+        let scene = stiff_with(k);
+        let drive = Drive::gait(&scene, 2.5);
+        let reference = Reference::build(&scene, &drive).unwrap();
+        let tol = scene.numerics.rtol;
+        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, tol), &|| false).unwrap();
+        let e = compare(&run.trajectory, &reference);
+        println!(
+            "k = {k:e}: default error {:.2e} at rtol {tol:e} ({} steps, {} rejected), per kind {:?}",
+            e.worst(),
+            run.counters.steps,
+            run.counters.rejected_steps,
+            e.max
+        );
+        assert!(e.worst() < 10.0 * tol, "k = {k}: {e:?}");
+        let mut rk4 = reference.settings_at(&scene, tol);
+        rk4.method = Method::Rk4;
+        rk4.max_step_s = 1e-3;
+        let failed = match run_coils(&scene, &drive, &rk4, &|| false) {
+            Err(_) => true,
+            Ok(r) => compare(&r.trajectory, &reference).worst() > 1e-1,
+        };
+        assert!(failed, "RK4 at h·k = {} must fail", 1e-3 * k);
+    }
 }

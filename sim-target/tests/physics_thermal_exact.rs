@@ -1,7 +1,8 @@
 //! The thermal-only case against its exact exponential solution between switches.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use meshworm_sim::numerics::{Method, accuracy::run_sweep};
+use meshworm_sim::numerics::Method;
+use meshworm_sim::numerics::accuracy::{Drive, Reference, compare, run_coils};
 use meshworm_sim::physics::World;
 use meshworm_sim::scene::Scene;
 
@@ -55,20 +56,36 @@ fn thermal_only_energy_balance_is_exact() {
 }
 
 #[test]
-fn sweep_against_exact_is_exact_for_the_exponential_method_and_not_for_rk4() {
+fn every_tolerance_is_exact_on_the_thermal_only_case_and_rk4_is_not() {
     let scene = Scene::builtin("thermal-only").unwrap();
-    let exp = run_sweep(&scene, Method::Exponential, &[1e-4, 1e-3, 1e-2, 1e-1], 3.0).unwrap();
-    for row in &exp {
-        assert_eq!(row.reference, "exact");
-        assert!(row.stable);
-        // At steps ≤ 1 ms the grid values are step ends: exact to rounding. Coarser steps add
-        // linear interpolation between step ends on the 1 kHz grid.
-        if row.step_s <= 1e-3 {
-            assert!(row.linf_error < 1e-10, "{row:?}");
+    let drive = Drive::gait(&scene, 3.0);
+    let reference = Reference::build(&scene, &drive).unwrap();
+    // the reference itself against the closed form at its own points
+    let wire = World::new(&scene, 1).unwrap().wire().unwrap().clone();
+    let mut worst = 0.0_f64;
+    for k in &reference.run.trajectory.coils[0] {
+        let mut t = 0.0;
+        let mut temp = scene.environment.ambient_c;
+        let mut duty = drive.initial[0];
+        for s in drive.switches.iter().filter(|s| s.coil == 0 && s.t <= k.t) {
+            temp = wire.exact_thermal_only(temp, duty, s.t - t);
+            t = s.t;
+            duty = s.duty;
         }
-        assert!(row.final_error < 1e-10, "{row:?}");
+        temp = wire.exact_thermal_only(temp, duty, k.t - t);
+        worst = worst.max((k.temperature_c - temp).abs());
     }
-    let rk4 = run_sweep(&scene, Method::Rk4, &[1e-3, 1e-2], 3.0).unwrap();
-    assert!(rk4[1].final_error > rk4[0].final_error);
-    assert!(rk4[1].final_error > 1e-12);
+    assert!(worst < 1e-9, "reference off the closed form by {worst} K");
+    for rtol in [1e-2, 1e-4, 1e-8] {
+        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, rtol), &|| false).unwrap();
+        let e = compare(&run.trajectory, &reference);
+        println!("exprb43 rtol {rtol:e}: error {:.2e}, steps {}", e.worst(), run.counters.steps);
+        assert!(e.worst() < 1e-10, "{e:?}");
+    }
+    let mut fixed = reference.settings_at(&scene, 1e-4);
+    fixed.method = Method::Rk4;
+    fixed.max_step_s = 1e-2;
+    let run = run_coils(&scene, &drive, &fixed, &|| false).unwrap();
+    let e = compare(&run.trajectory, &reference);
+    assert!(e.worst() > 1e-12, "RK4 is not exact: {e:?}");
 }

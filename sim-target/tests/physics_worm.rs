@@ -128,14 +128,14 @@ fn worm100_fast_single_wave_is_a_long_wave() {
 fn speed_with_steps(
     name: &str,
     sched: &GaitSchedule,
-    step: (f64, Option<f64>),
+    step: (f64, f64),
     call_s: f64,
     warm_s: f64,
     measured_s: f64,
 ) -> f64 {
     let mut scene = Scene::builtin(name).unwrap();
     scene.numerics.max_step_s = step.0;
-    scene.numerics.max_fraction_step = step.1;
+    scene.numerics.fraction_tolerance = step.1;
     let mut w = World::new(&scene, 7).unwrap();
     sched.run(&mut w, warm_s, call_s, |_| {}).unwrap();
     let x0 = w.truth().body_position_m;
@@ -143,43 +143,41 @@ fn speed_with_steps(
     (w.truth().body_position_m - x0) / measured_s
 }
 
-/// The adaptive outer step (the paper scene's default) gives the same speed as fine fixed
-/// steps: the ground lands anchor changes inside a step, so the translation does not drift
-/// with the step size (it did, to 3.69 mm/s, when the whole step took the mid-step anchor).
+/// The step cap and the board's call cadence do not move the speed: coil steps are
+/// error-controlled and the mechanics is re-solved at located fraction events, whatever the
+/// cap (0.1 ms … 1 s) or the calls (10 ms … 2.5 s); a finer mechanics tolerance agrees too.
 #[test]
-fn adaptive_outer_step_keeps_the_paper_speed() {
+fn step_cap_and_calls_keep_the_paper_speed() {
     let sched = GaitSchedule::short_wave(5, 2.5, 0.2);
-    let reference = speed_with_steps("paper", &sched, (0.001, None), 0.01, 25.0, 25.0);
     let default_scene = Scene::builtin("paper").unwrap();
-    let default_step = (
-        default_scene.numerics.max_step_s,
-        default_scene.numerics.max_fraction_step,
-    );
+    let tol = default_scene.numerics.fraction_tolerance;
+    let reference = speed_with_steps("paper", &sched, (1.0, tol), 0.01, 25.0, 25.0);
     for (step, call_s) in [
-        (default_step, 0.01),
-        (default_step, 2.5),
-        ((0.05, Some(0.02)), 2.5),
+        ((1e-3, tol), 0.01),
+        ((1.0, tol), 2.5),
+        ((0.05, tol), 2.5),
+        ((1.0, tol / 4.0), 0.01),
     ] {
         let v = speed_with_steps("paper", &sched, step, call_s, 25.0, 25.0);
         println!(
-            "paper short wave, outer step {step:?}, calls of {call_s} s: {:.4} mm/s (fixed 1 ms: {:.4})",
+            "paper short wave, (cap, fraction tolerance) {step:?}, calls of {call_s} s: {:.4} mm/s (default: {:.4})",
             v * 1e3,
             reference * 1e3
         );
         assert!(
             (v / reference - 1.0).abs() < 0.01,
-            "speed {v} vs fixed-1 ms {reference}"
+            "speed {v} vs default {reference}"
         );
     }
     let worm = GaitSchedule::short_wave(100, 2.5, 0.2);
-    let reference = speed_with_steps("worm-100", &worm, (0.001, None), 0.01, 5.0, 5.0);
     let scene = Scene::builtin("worm-100").unwrap();
-    let step = (scene.numerics.max_step_s, scene.numerics.max_fraction_step);
-    let v = speed_with_steps("worm-100", &worm, step, 0.01, 5.0, 5.0);
+    let tol = scene.numerics.fraction_tolerance;
+    let reference = speed_with_steps("worm-100", &worm, (1.0, tol), 0.01, 5.0, 5.0);
+    let v = speed_with_steps("worm-100", &worm, (0.01, tol / 4.0), 0.01, 5.0, 5.0);
     println!(
-        "worm-100 one wave, default outer step {step:?}: {:.2} mm/s (fixed 1 ms: {:.2})",
-        v * 1e3,
-        reference * 1e3
+        "worm-100 one wave: default {:.2} mm/s, cap 10 ms with a 4× finer mechanics tolerance {:.2} mm/s",
+        reference * 1e3,
+        v * 1e3
     );
     assert!((v / reference - 1.0).abs() < 0.01, "{v} vs {reference}");
 }

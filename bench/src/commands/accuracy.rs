@@ -1,49 +1,22 @@
-//! `accuracy`: the emulator's integrators' numerical error against their run time
-//! (work-precision), with the sim's numerics machinery (`meshworm_sim::numerics::accuracy`).
-//!
-//! For every scene and method the step size is swept; each row gives the final-time and the
-//! time-series L2 / L∞ errors against the sim's reference (exact where the scene is
-//! thermal-only, an independent 10 µs run otherwise), the wall time (minimum of repeats, one
-//! thread), steps and evaluations. The plot is log-log: error (x) against run time (y), one
-//! line per method, one panel per scene. The CPU is named in the header.
+//! `accuracy`: the work-precision report of the emulator's integrators
+//! ([`crate::experiments::accuracy`]): each scene's coil ODEs by the default (a tolerance
+//! sweep), the fixed-step methods (step sweeps) and diffsol's stiff solvers (tolerance
+//! sweeps), each point labelled, against one reference cross-checked by a second method; and
+//! each scene's production configuration through the world. Failed runs are rows with their
+//! reason. The CPU and the machine's load (start and end) head the output.
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use meshworm_sim::numerics::Method;
-use meshworm_sim::numerics::accuracy::{AccuracyRow, SweepSpec, run_sweep_spec};
 use serde_json::json;
 
 use super::Context;
 use crate::cli::AccuracyArgs;
-use crate::output::table::{Align, num};
+use crate::experiments::accuracy::{AccuracySpec, SceneReport, report_scenes, run as run_report};
+use crate::experiments::peer::PeerMethod;
+use crate::output::table::Align;
 use crate::output::{Csv, Table};
+use crate::perf::machine;
 use crate::target::load_scene;
-
-/// The CPU's model name (Linux /proc/cpuinfo), or "unknown CPU".
-pub fn cpu_name() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|text| {
-            text.lines()
-                .find(|l| {
-                    l.starts_with("model name")
-                        || l.starts_with("Model")
-                        || l.starts_with("Hardware")
-                })
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown CPU".to_string())
-}
-
-/// A method by name.
-fn method(name: &str) -> Result<Method> {
-    match name {
-        "exponential" | "exp" | "exp-rosenbrock-euler" => Ok(Method::Exponential),
-        "rk4" => Ok(Method::Rk4),
-        other => bail!("unknown method `{other}` (known: exponential, rk4)"),
-    }
-}
 
 fn sci(v: f64) -> String {
     if v.is_finite() {
@@ -58,218 +31,199 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     if ctx.global.port.is_some() {
         bail!("`accuracy` measures the emulator's integrators; it takes no --port");
     }
-    let scenes: Vec<String> = match ctx.global.sim.as_deref() {
+    let names: Vec<String> = match ctx.global.sim.as_deref() {
         Some(s) if !s.is_empty() => vec![s.to_string()],
         _ => args.scenes.clone(),
     };
-    if scenes.is_empty() {
+    if names.is_empty() {
         bail!("--scenes needs at least one scene");
     }
-    let methods: Vec<Method> = args
-        .methods
-        .iter()
-        .map(|m| method(m))
-        .collect::<Result<_>>()?;
-    if methods.is_empty() || args.steps_ms.len() < 2 {
-        bail!("give at least one method and two step sizes");
-    }
-    if let Some(bad) = args.steps_ms.iter().find(|h| !(h.is_finite() && **h > 0.0)) {
-        bail!("--steps-ms must be positive, got {bad}");
-    }
-    if !(args.duration_s.is_finite() && args.duration_s > 0.0) {
-        bail!("--duration-s must be positive, got {}", args.duration_s);
-    }
-    let steps_s: Vec<f64> = args.steps_ms.iter().map(|ms| ms / 1000.0).collect();
-    let cpu = cpu_name();
-    let bar = ctx
-        .out
-        .progress((scenes.len() * methods.len()) as u64, "accuracy");
-    let mut rows: Vec<AccuracyRow> = Vec::new();
-    for name in &scenes {
-        let loaded = load_scene(Some(name), "paper")?;
+    let known = report_scenes()?;
+    let mut scenes = Vec::new();
+    for name in &names {
+        let (scene, origin, overrides) = match known.iter().find(|s| &s.name == name) {
+            Some(s) if s.name.starts_with("stiff-k") => (
+                s.clone(),
+                crate::output::provenance::SceneOrigin::Builtin("stiff".into()),
+                vec![format!("phase.rate_per_s = {:e}", s.phase.as_ref().map_or(0.0, |p| p.rate_per_s))],
+            ),
+            _ => {
+                let loaded = load_scene(Some(name), "paper")?;
+                (loaded.scene, loaded.origin, loaded.overrides)
+            }
+        };
         crate::output::provenance::record_target(crate::output::provenance::scene_record(
-            &loaded.scene,
-            &loaded.origin,
-            &[],
+            &scene,
+            &origin,
+            &overrides,
             ctx.global.seed,
         ));
-        let scene = loaded.scene;
-        for &m in &methods {
-            crate::interrupt::check()?;
-            bar.set_message(format!("{} / {}", scene.name, m.name()));
-            let mut spec = SweepSpec::new(&scene, m, &steps_s, args.duration_s);
-            spec.repeats = usize::try_from(args.repeats.max(1)).unwrap_or(1);
-            let got = run_sweep_spec(&scene, &spec).with_context(|| {
-                format!("accuracy sweep of scene `{}` with {}", scene.name, m.name())
-            })?;
-            rows.extend(got);
-            bar.inc(1);
+        scenes.push(scene);
+    }
+    let mut spec = AccuracySpec::full(scenes, args.duration_s, args.repeats);
+    spec.tolerances = args.tolerances.clone();
+    spec.steps_s = args.steps_ms.iter().map(|ms| ms / 1000.0).collect();
+    spec.production = !args.no_production;
+    spec.fixed.clear();
+    spec.peers.clear();
+    let mut adaptive = false;
+    for m in &args.methods {
+        match m.as_str() {
+            "exprb43" => adaptive = true,
+            "exp-euler" => spec.fixed.push(Method::ExpEuler),
+            "rk4" => spec.fixed.push(Method::Rk4),
+            other => match PeerMethod::ALL.iter().find(|p| p.name() == other) {
+                Some(p) => spec.peers.push(*p),
+                None => bail!(
+                    "unknown method `{other}` (known: exprb43, exp-euler, rk4, diffsol-bdf, diffsol-esdirk34, diffsol-tr-bdf2)"
+                ),
+            },
         }
     }
-    bar.finish_and_clear();
-
-    let mut csv = Csv::new(&[
-        "scene",
-        "method",
-        "step_s",
-        "duration_s",
-        "segments",
-        "stable",
-        "final_error",
-        "l2_error",
-        "linf_error",
-        "wall_time_s",
-        "steps",
-        "derivative_evaluations",
-        "jacobian_evaluations",
-        "factorisations",
-        "reference",
-        "reference_disagreement",
-        "failure",
-    ]);
-    for r in &rows {
-        csv.push_text(&[
-            r.scene.clone(),
-            r.method.to_string(),
-            r.step_s.to_string(),
-            r.duration_s.to_string(),
-            r.segments.to_string(),
-            r.stable.to_string(),
-            r.final_error.to_string(),
-            r.l2_error.to_string(),
-            r.linf_error.to_string(),
-            r.wall_time_s.to_string(),
-            r.steps.to_string(),
-            r.derivative_evaluations.to_string(),
-            r.jacobian_evaluations.to_string(),
-            r.factorisations.to_string(),
-            r.reference.to_string(),
-            r.reference_disagreement.to_string(),
-            r.failure.clone().unwrap_or_default(),
-        ]);
+    if !adaptive {
+        spec.tolerances.clear();
     }
-    ctx.out.csv("accuracy", &csv)?;
-    let mut variables = Csv::new(&[
-        "scene",
-        "method",
-        "step_s",
-        "variable",
-        "scale",
-        "final_error",
-        "l2_error",
-        "linf_error",
+    let start = machine::Machine::now();
+    let total = (spec.scenes.len()
+        * (spec.tolerances.len() + 1
+            + spec.fixed.len() * spec.steps_s.len()
+            + spec.peers.len() * spec.peer_tolerances.len()
+            + 1)) as u64;
+    let bar = ctx.out.progress(total, "accuracy");
+    let cancel = || crate::interrupt::requested();
+    let reports = run_report(&spec, &cancel, &mut |what| {
+        bar.set_message(what.to_string());
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    crate::interrupt::check()?;
+    let reports = reports?;
+    let load_end = machine::load();
+    write_outputs(ctx, &reports, &start, load_end, args)
+}
+
+fn write_outputs(
+    ctx: &Context,
+    reports: &[SceneReport],
+    start: &machine::Machine,
+    load_end: [f64; 3],
+    args: &AccuracyArgs,
+) -> Result<()> {
+    let mut csv = Csv::new(&[
+        "scene", "method", "setting", "label", "error", "temperature", "fraction",
+        "mesh_or_length", "energy_or_position", "final_error", "points", "wall_s", "steps",
+        "rejected", "evaluations", "jacobians", "mechanics_solves", "failure",
     ]);
-    for r in &rows {
-        for v in &r.variables {
-            variables.push_text(&[
-                r.scene.clone(),
-                r.method.to_string(),
-                r.step_s.to_string(),
-                v.variable.to_string(),
-                v.scale.to_string(),
-                v.final_error.to_string(),
-                v.l2_error.to_string(),
-                v.linf_error.to_string(),
+    for r in reports {
+        for row in &r.rows {
+            let fin = row.final_by_kind.iter().fold(0.0_f64, |a, &b| a.max(b));
+            csv.push_text(&[
+                row.scene.clone(),
+                row.method.clone(),
+                serde_json::to_string(&row.setting).unwrap_or_default(),
+                row.label.clone(),
+                row.error.to_string(),
+                row.max_by_kind[0].to_string(),
+                row.max_by_kind[1].to_string(),
+                row.max_by_kind[2].to_string(),
+                row.max_by_kind[3].to_string(),
+                fin.to_string(),
+                row.points.to_string(),
+                row.wall_s.to_string(),
+                row.steps.to_string(),
+                row.rejected.to_string(),
+                row.evaluations.to_string(),
+                row.jacobians.to_string(),
+                row.mechanics_solves.to_string(),
+                row.failure.clone().unwrap_or_default(),
             ]);
         }
     }
-    ctx.out.csv("accuracy_variables", &variables)?;
-
-    let mut scene_names: Vec<String> = Vec::new();
-    for r in &rows {
-        if !scene_names.contains(&r.scene) {
-            scene_names.push(r.scene.clone());
-        }
-    }
-    let diagram: Vec<_> = scene_names
+    ctx.out.csv("accuracy", &csv)?;
+    let diagram: Vec<_> = reports
         .iter()
-        .map(|scene| {
-            let per_method = methods
+        .map(|r| {
+            let mut methods: Vec<String> = Vec::new();
+            for row in &r.rows {
+                if !methods.contains(&row.method) {
+                    methods.push(row.method.clone());
+                }
+            }
+            let per = methods
                 .iter()
                 .map(|m| {
-                    let pts = rows
+                    let pts = r
+                        .rows
                         .iter()
-                        .filter(|r| &r.scene == scene && r.method == m.name() && r.stable)
-                        .map(|r| (r.linf_error.max(1e-17), r.wall_time_s.max(1e-9), r.step_s))
+                        .filter(|row| &row.method == m && row.failure.is_none() && row.error.is_finite())
+                        .map(|row| (row.error.max(1e-16), row.wall_s.max(1e-7), row.label.clone()))
                         .collect();
-                    (m.name().to_string(), pts)
+                    (m.clone(), pts)
                 })
                 .collect();
-            (scene.clone(), per_method)
+            (r.scene.clone(), per)
         })
         .collect();
     ctx.out.figure(
         "work_precision",
-        &crate::output::figures::work_precision(&diagram, &cpu),
+        &crate::output::figures::work_precision(&diagram, &start.cpu),
     )?;
-
     if ctx.out.is_json() {
         return ctx.out.json(&json!({
-            "cpu": cpu,
+            "cpu": start.cpu,
+            "cores": start.cores,
+            "load_start": start.load,
+            "load_end": load_end,
             "duration_s": args.duration_s,
-            "rows": serde_json::to_value(&rows).context("cannot encode the rows")?,
+            "repeats": args.repeats,
+            "error_norm": "max over each run's own output points (and its final state) of |x − x_ref| / scale(x), per variable; scale(x) = the reference's largest excursion from its initial value",
+            "scenes": serde_json::to_value(reports)?,
         }));
     }
     ctx.out.say(format!(
-        "Error against run time — CPU: {cpu}; {} s simulated per run, wall time = min of {} repeats, one thread",
-        args.duration_s, args.repeats
+        "Work-precision — CPU: {} ({} cores), load {:.2}/{:.2}/{:.2} at the start, {:.2}/{:.2}/{:.2} at the end; {} s of the short-wave gait per run, wall time = min of {} repeats, one thread",
+        start.cpu, start.cores, start.load[0], start.load[1], start.load[2], load_end[0], load_end[1], load_end[2], args.duration_s, args.repeats
     ));
-    let mut t = Table::new(&[
-        "scene",
-        "method",
-        "step (ms)",
-        "final err",
-        "L2 err",
-        "L∞ err",
-        "wall (ms)",
-        "steps",
-        "f evals",
-        "J evals",
-        "factorisations",
-        "stable",
-    ])
-    .aligned(&[Align::Left, Align::Left]);
-    for r in &rows {
-        t.row(&[
-            r.scene.clone(),
-            r.method.to_string(),
-            num(r.step_s * 1000.0, 3),
-            sci(r.final_error),
-            sci(r.l2_error),
-            sci(r.linf_error),
-            num(r.wall_time_s * 1000.0, 2),
-            r.steps.to_string(),
-            r.derivative_evaluations.to_string(),
-            r.jacobian_evaluations.to_string(),
-            r.factorisations.to_string(),
-            if r.stable { "yes" } else { "no" }.to_string(),
-        ]);
-    }
-    ctx.out.say(t);
-    for r in rows.iter().filter(|r| !r.stable) {
+    ctx.out.say("error = max over the run's own output points (and its final state) of |x − x_ref| divided by x's own scale (the reference's largest excursion), the largest over T, ξ, mesh T, energy (production rows: T, ξ, length, position)");
+    for r in reports {
         ctx.out.say(format!(
-            "unstable: {} / {} at {} ms: {}",
+            "\nscene `{}` ({} segments{}): reference {} steps ({:.2} s); scales T {:.1} K, ξ {:.2}, mesh {:.2} K, energy {:.3} J; cross-check {}; default at its rtol {:.0e}: error {} ({})",
             r.scene,
-            r.method,
-            num(r.step_s * 1000.0, 3),
-            r.failure.as_deref().unwrap_or("no finite result")
+            r.segments,
+            r.rate_per_s.map_or(String::new(), |k| format!(", rate kinetics k = {k:.0e} 1/s")),
+            r.reference_steps,
+            r.reference_wall_s,
+            r.scales[0], r.scales[1], r.scales[2], r.scales[3],
+            r.cross_check.as_ref().map_or("none".to_string(), |(m, e)| format!("{m}: {}", sci(*e))),
+            r.default_rtol,
+            sci(r.default_error),
+            if r.default_within_10x { "within 10× the tolerance" } else { "NOT within 10× the tolerance" }
         ));
-    }
-    let mut refs = Table::new(&[
-        "scene",
-        "reference",
-        "disagreement of the two references (L∞)",
-    ]);
-    for scene in &scene_names {
-        if let Some(r) = rows.iter().find(|r| &r.scene == scene) {
-            refs.row(&[
-                scene.clone(),
-                r.reference.to_string(),
-                sci(r.reference_disagreement),
+        let mut t = Table::new(&[
+            "method", "setting", "error", "T", "ξ", "mesh/length", "energy/position", "wall (ms)",
+            "steps", "rejected", "f evals", "J evals", "mech. solves", "status",
+        ])
+        .aligned(&[Align::Left, Align::Left]);
+        for row in &r.rows {
+            t.row(&[
+                row.method.clone(),
+                row.label.clone(),
+                sci(row.error),
+                sci(row.max_by_kind[0]),
+                sci(row.max_by_kind[1]),
+                sci(row.max_by_kind[2]),
+                sci(row.max_by_kind[3]),
+                if row.wall_s.is_finite() { format!("{:.3}", row.wall_s * 1e3) } else { "—".into() },
+                row.steps.to_string(),
+                row.rejected.to_string(),
+                row.evaluations.to_string(),
+                row.jacobians.to_string(),
+                row.mechanics_solves.to_string(),
+                row.failure.clone().map_or("ok".into(), |f| format!("FAILED: {f}")),
             ]);
         }
+        ctx.out.say(t);
     }
-    ctx.out.say(refs);
     ctx.out.say_written();
     Ok(())
 }

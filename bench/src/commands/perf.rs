@@ -201,63 +201,47 @@ fn print_report(ctx: &Context, report: &Report) {
 
     if let Some(n) = &report.numerics {
         let mut t = Table::new(&[
-            "method",
-            "step s",
-            "L2 error",
-            "L∞ error",
-            "time s",
-            "steps",
-            "f evals",
+            "method", "setting", "rel. error", "time s", "steps", "rejected", "f evals", "status",
         ]);
         for p in &n.points {
-            let err = |e: f64| {
-                if p.failed {
-                    "failed".to_string()
-                } else {
-                    format!("{e:.2e}")
-                }
-            };
             t.row(&[
                 p.method.clone(),
-                format!("{:.1e}", p.step_s),
-                err(p.error),
-                err(p.linf_error),
-                num(p.time_s, 4),
+                p.label.clone(),
+                if p.error.is_finite() {
+                    format!("{:.2e}", p.error)
+                } else {
+                    "—".to_string()
+                },
+                if p.time_s.is_finite() { num(p.time_s, 5) } else { "—".into() },
                 p.steps.to_string(),
-                p.derivative_evaluations.to_string(),
+                p.rejected.to_string(),
+                p.evaluations.to_string(),
+                p.failure.clone().map_or("ok".into(), |f| format!("FAILED: {f}")),
             ]);
         }
         ctx.out.say(format!(
-            "\nnumerics (sim's numerics::accuracy): scene {} over {} s, reference {} (references agree to {:.1e})",
-            n.scene, n.span_s, n.reference, n.reference_agreement
+            "\nnumerics: scene {} over {} s (reference {} steps; cross-check {}); time to {:.0e}: default {}, RK4 {}, diffsol {}",
+            n.scene,
+            n.span_s,
+            n.reference_steps,
+            n.cross_check
+                .as_ref()
+                .map_or("none".to_string(), |(m, e)| format!("{m} agrees to {e:.1e}")),
+            crate::perf::numerics::TARGET_ERROR,
+            n.default_time_s.map_or("–".into(), |t| format!("{t:.2e} s")),
+            n.rk4_time_s.map_or("–".into(), |t| format!("{t:.2e} s")),
+            n.peer_times_s
+                .iter()
+                .map(|(m, t)| format!("{m} {}", t.map_or("–".into(), |t| format!("{t:.2e} s"))))
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
         ctx.out.say(t);
-        if let Some(sub) = &n.substepped {
-            let mut t = Table::new(&["method", "step s", "rel. error", "time s", "steps"]);
-            for p in &sub.points {
-                t.row(&[
-                    p.method.clone(),
-                    format!("{:.1e}", p.step_s),
-                    if p.failed {
-                        "failed".to_string()
-                    } else {
-                        format!("{:.2e}", p.error)
-                    },
-                    num(p.time_s, 4),
-                    p.steps.to_string(),
-                ]);
-            }
-            ctx.out.say(format!(
-                "default with its ΔT ≤ 1 K·h/1 ms sub-steps (physics::World directly), reference at {:.0e} s (RK4 agrees to {:.1e})",
-                sub.reference_step_s, sub.reference_agreement
-            ));
-            ctx.out.say(t);
-        }
     }
 
     let h = report.headline();
     let mut t = Table::new(&["figure", "value", "goal"]);
-    let rows: [(&str, String, &str); 14] = [
+    let rows: [(&str, String, &str); 16] = [
         (
             "PTY / raw echo round-trip rate",
             opt(h.pty_echo_ratio, 3),
@@ -278,9 +262,9 @@ fn print_report(ctx: &Context, report: &Report) {
             opt(h.paced_pty_latency_over_wire, 2),
             "≤ 1.1",
         ),
-        ("RTF paper", opt(h.rtf_paper, 0), "≥ 10000"),
+        ("RTF paper", opt(h.rtf_paper, 0), "≥ 20000"),
         ("RTF stiff", opt(h.rtf_stiff, 0), ""),
-        ("RTF worm-100", opt(h.rtf_worm100, 0), "≥ 500"),
+        ("RTF worm-100", opt(h.rtf_worm100, 0), "≥ 1000"),
         (
             "wall time ∝ segments^p, fitted p",
             opt(h.segment_cost_exponent, 2),
@@ -292,9 +276,19 @@ fn print_report(ctx: &Context, report: &Report) {
             "≈ 1",
         ),
         (
+            "stiff: default / best diffsol time at 1e-6",
+            opt(h.stiff_default_over_peer_time, 3),
+            "≤ 0.5",
+        ),
+        (
             "stiff: default / RK4 time at 1e-6",
             opt(h.stiff_default_over_rk4_time, 3),
             "≤ 0.1",
+        ),
+        (
+            "stiff: smallest error of the default",
+            h.accuracy_floor_default.map_or("–".into(), |e| format!("{e:.1e}")),
+            "≤ 1e-8",
         ),
         (
             "protocol encode / CRC+COBS (geo-mean)",

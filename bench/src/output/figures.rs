@@ -234,15 +234,16 @@ pub fn fig19(outcome: &CalibrationOutcome) -> Figure {
     ])
 }
 
-/// One work-precision point: error, wall time, step (s).
-pub type WorkPoint = (f64, f64, f64);
+/// One work-precision point: error, wall time, its label ("rtol 1e-6", "h 10 µs").
+pub type WorkPoint = (f64, f64, String);
 
 /// A scene's work-precision points: its name and, per method, the method's name and points.
 pub type SceneWork = (String, Vec<(String, Vec<WorkPoint>)>);
 
 /// The work-precision diagram: one log-log panel per scene, error (x) against wall time (y),
-/// one series per method, each point labelled with its step size, joined in order of error
-/// (so the curve never folds back); methods without a stable run are named in the title.
+/// one series per method, each point labelled with its tolerance or step, joined in order of
+/// error (so the curve never folds back); methods without a successful run are named in the
+/// title.
 pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
     let mut panels = Vec::new();
     for (scene, methods) in scenes {
@@ -253,7 +254,7 @@ pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
             .collect();
         let mut title = format!("Work-precision, scene `{scene}` ({cpu})");
         if !missing.is_empty() {
-            title.push_str(&format!(" — no stable run: {}", missing.join(", ")));
+            title.push_str(&format!(" — no successful run: {}", missing.join(", ")));
         }
         let mut chart = Chart {
             log_log: true,
@@ -262,10 +263,7 @@ pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
         for (i, (method, points)) in methods.iter().enumerate() {
             let mut pts = points.clone();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let labels = pts
-                .iter()
-                .map(|p| format!("{} ms", axis_label(p.2 * 1000.0)))
-                .collect();
+            let labels = pts.iter().map(|p| p.2.clone()).collect();
             chart = chart.with(
                 Series::marked(method.clone(), pts.iter().map(|p| (p.0, p.1)).collect())
                     .colored(level_color(i))

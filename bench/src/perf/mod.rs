@@ -141,16 +141,16 @@ pub struct Headline {
     pub segment_cost_200_over_5: Option<f64>,
     /// Exponent p of a least-squares fit wall time ∝ segmentsᵖ over the table (1 = linear).
     pub segment_cost_exponent: Option<f64>,
-    /// Default method's run time to 1e-6 relative error over RK4's (goal ≤ 0.1): from the sim's
-    /// `numerics::accuracy` sweep when the default reaches 1e-6 there, else from the sub-stepped
-    /// sweep (the default as the scenes configure it).
+    /// The default's run time to 1e-6 relative error on `stiff` over the fastest diffsol
+    /// method's, same run (goal ≤ 0.5).
+    pub stiff_default_over_peer_time: Option<f64>,
+    /// The fastest diffsol method on `stiff`.
+    pub stiff_best_peer: Option<String>,
+    /// The default's run time to 1e-6 relative error over fixed-step RK4's, same run (goal
+    /// ≤ 0.1; subnormals flushed).
     pub stiff_default_over_rk4_time: Option<f64>,
-    /// The ratio from the sim's sweep alone (`null`: the default never reached 1e-6 there).
-    pub stiff_default_over_rk4_time_sim_sweep: Option<f64>,
-    /// The ratio with the default's thermal sub-steps (through `physics::World`).
-    pub stiff_default_substepped_over_rk4_time: Option<f64>,
-    /// Smallest L2 error the default reached in the sim's sweep.
-    pub stiff_default_min_error_sim_sweep: Option<f64>,
+    /// The smallest error the default reaches on `stiff` (goal ≤ 1e-8).
+    pub accuracy_floor_default: Option<f64>,
     /// Firmware state of the 8-channel board build (bytes, this host).
     pub firmware_state_bytes: Option<usize>,
     /// Peak RSS of `meshworm-bench paper` (KiB).
@@ -224,23 +224,19 @@ impl Report {
             rtf_worm100: rtf_of(&self.emulator.scenes, "worm-100"),
             segment_cost_200_over_5: cost(200).zip(cost(5)).map(|(a, b)| a / b.max(1e-12)),
             segment_cost_exponent: scaling_exponent(&self.emulator.scaling),
-            stiff_default_over_rk4_time: self.numerics.as_ref().and_then(|n| {
-                n.default_over_rk4_time
-                    .or_else(|| n.substepped.as_ref().and_then(|s| s.default_over_rk4_time))
-            }),
-            stiff_default_over_rk4_time_sim_sweep: self
+            stiff_default_over_peer_time: self
+                .numerics
+                .as_ref()
+                .and_then(|n| n.default_over_peer_time),
+            stiff_best_peer: self.numerics.as_ref().and_then(|n| n.best_peer.clone()),
+            stiff_default_over_rk4_time: self
                 .numerics
                 .as_ref()
                 .and_then(|n| n.default_over_rk4_time),
-            stiff_default_substepped_over_rk4_time: self
+            accuracy_floor_default: self
                 .numerics
                 .as_ref()
-                .and_then(|n| n.substepped.as_ref())
-                .and_then(|s| s.default_over_rk4_time),
-            stiff_default_min_error_sim_sweep: self
-                .numerics
-                .as_ref()
-                .and_then(|n| n.default_min_error),
+                .and_then(|n| n.accuracy_floor_default),
             firmware_state_bytes: self.memory.firmware.as_ref().map(|f| f.channels_8),
             paper_peak_rss_kib: self.memory.paper.as_ref().map(|p| p.peak_kib),
             protocol_encode_ratio: ratio(self.protocol.iter().map(|k| k.encode_ratio).collect()),
@@ -302,13 +298,8 @@ pub fn run(options: &Options, note: &dyn Fn(&str)) -> Result<Report> {
     }
     let mut numerics = None;
     if options.runs("numerics") && !options.skip_numerics {
-        note("numerics: work-precision on the stiff scene, default method vs RK4");
+        note("numerics: work-precision on the stiff scene, default vs RK4 vs diffsol");
         numerics = record(&mut errors, "numerics", numerics::measure(quick));
-        let substepped = numerics::measure_substepped(quick);
-        let substepped = record(&mut errors, "numerics.substepped", substepped);
-        if let Some(n) = numerics.as_mut() {
-            n.substepped = substepped;
-        }
     }
     let mut memory = Memory {
         firmware: Some(memory::firmware_state()),

@@ -106,11 +106,15 @@
 //! Optionally (`max_fraction_step`, used by worm-100) the outer step adapts to the fastest
 //! transformation, stopping where a coil enters its band.
 
+pub mod coil;
 pub mod ground;
 pub mod hall;
 pub mod mechanics;
 pub mod schedule;
+pub mod sync;
 pub mod thermal;
+
+use std::cell::RefCell;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -118,13 +122,11 @@ use serde::Serialize;
 
 use crate::numerics::{Counters, Method};
 use crate::scene::{PwmMode, Scene};
+use coil::{CoilError, CoilSettings, Knot};
 use ground::Ground;
 use hall::Hall;
 use mechanics::{Mechanics, MechanicsFailure, SegmentModel};
 use thermal::{CoilState, WireModel};
-
-/// Smallest outer step the fraction limit may take (s).
-const MIN_OUTER_STEP_S: f64 = 1e-5;
 
 /// A physics failure; every caller must treat the channels as off.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -160,6 +162,17 @@ pub enum PhysicsError {
         time_s: f64,
         /// Segment.
         segment: usize,
+    },
+    /// The coil integrator could not advance (its step control failed or a fixed step is
+    /// below the clock's resolution): an error, never a silent stop.
+    #[error("coil integration failed in segment {segment} at t = {time_s} s: {message}")]
+    StepControl {
+        /// Time.
+        time_s: f64,
+        /// Segment.
+        segment: usize,
+        /// What failed.
+        message: String,
     },
     /// A kinematic argument left its domain (a model error, not rounding).
     #[error("kinematic domain violated at t = {time_s} s in segment {segment}: {what} = {value}")]
@@ -204,6 +217,22 @@ pub enum PhysicsError {
 }
 
 impl PhysicsError {
+    pub(crate) fn from_coil_error(e: CoilError, segment: usize) -> PhysicsError {
+        match e {
+            CoilError::NonFinite { time_s } => PhysicsError::NonFinite { time_s, segment },
+            CoilError::StepControl { time_s, failure } => PhysicsError::StepControl {
+                time_s,
+                segment,
+                message: failure.to_string(),
+            },
+            CoilError::StepTooSmall { time_s, step_s } => PhysicsError::StepControl {
+                time_s,
+                segment,
+                message: format!("step {step_s:e} s does not advance the clock"),
+            },
+        }
+    }
+
     fn from_mechanics(f: MechanicsFailure, time_s: f64) -> PhysicsError {
         match f {
             MechanicsFailure::NoConvergence {
@@ -341,6 +370,18 @@ impl EnergyBalance {
     }
 }
 
+/// What a reading sees: every coil's state and the mechanics at the world's time.
+#[derive(Debug, Clone)]
+struct View {
+    time: f64,
+    coils: Vec<CoilState>,
+    /// Solved afresh at the coils' current fractions (`None`: the last solve's fractions are
+    /// current, read [`World::mechanics`]).
+    mechanics: Option<Mechanics>,
+    /// The ground moved along to those radii (scratch; the world's ground keeps its history).
+    ground: Option<Ground>,
+}
+
 /// The simulated robot.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -349,20 +390,24 @@ pub struct World {
     adc_channels: usize,
     wire: Option<WireModel>,
     coils: Vec<CoilState>,
+    /// Per coil: the step ends since the mechanics was last scanned (for the fractions between
+    /// step ends).
+    knots: Vec<Vec<Knot>>,
     mechanics: Option<Mechanics>,
     ground: Option<Ground>,
     hall: Option<Hall>,
     constant_counts: Option<u16>,
-    method: Method,
-    max_step: f64,
-    max_dt_k: Option<f64>,
-    max_dxi: Option<f64>,
-    pwm_switched: Option<f64>,
-    xis: Vec<f64>,
+    settings: CoilSettings,
+    fraction_tolerance: f64,
+    /// Fractions at the last mechanics solve.
     solved_xis: Vec<f64>,
+    /// Mechanics events are located up to here.
+    scanned_to: f64,
+    xis: Vec<f64>,
     radii_before: Vec<f64>,
     counters: Counters,
     ambient_c: f64,
+    view: RefCell<Option<View>>,
 }
 
 impl World {
@@ -450,47 +495,106 @@ impl World {
             .as_ref()
             .map(|m| m.radii.clone())
             .unwrap_or_default();
-        Ok(World {
+        let num = &scene.numerics;
+        let settings = CoilSettings {
+            method: num.method.into(),
+            rtol: num.rtol,
+            atol_k: num.atol.temperature_k,
+            atol_fraction: num.atol.fraction,
+            max_step_s: num.max_step_s,
+            max_temperature_step_k: num.max_temperature_step_k,
+            pwm_hz: match scene.supply.as_ref().map(|s| s.pwm) {
+                Some(PwmMode::Switched) => Some(scene.board.pwm_hz),
+                _ => None,
+            },
+        };
+        let mut world = World {
             time: 0.0,
             channels: n,
             adc_channels: scene.board.adc_channels,
+            knots: vec![Vec::new(); coils.len()],
             wire,
             coils,
             mechanics,
             ground,
             hall,
             constant_counts,
-            method: scene.numerics.method.into(),
-            max_step: scene.numerics.max_step_s,
-            max_dt_k: scene.numerics.max_temperature_step_k,
-            max_dxi: scene.numerics.max_fraction_step,
-            pwm_switched: match scene.supply.as_ref().map(|s| s.pwm) {
-                Some(PwmMode::Switched) => Some(scene.board.pwm_hz),
-                _ => None,
-            },
+            settings,
+            fraction_tolerance: num.fraction_tolerance,
             solved_xis: xis.clone(),
+            scanned_to: 0.0,
             xis,
             radii_before,
             counters: Counters::default(),
             ambient_c: ambient,
-        })
+            view: RefCell::new(None),
+        };
+        world.restart();
+        Ok(world)
     }
 
-    /// Overrides the integrator (the comparison method, or sweeps).
+    /// (Re)starts every coil's integrator at the current time and state.
+    fn restart(&mut self) {
+        if let Some(w) = self.wire.as_ref() {
+            for (c, k) in self.coils.iter_mut().zip(&mut self.knots) {
+                let duty = c.duty;
+                w.start(c, self.time, duty);
+                k.clear();
+                k.push(w.committed_knot(c));
+            }
+        }
+        self.scanned_to = self.time;
+        *self.view.get_mut() = None;
+    }
+
+    /// Overrides the integrator (the comparison methods, or sweeps); takes effect from now.
     pub fn set_method(&mut self, method: Method) {
-        self.method = method;
+        self.settle();
+        self.settings.method = method;
+        self.restart();
     }
 
-    /// Overrides the largest step and the temperature-increment sub-stepping.
+    /// Overrides the step cap (the fixed-step methods' step) and exp-Euler's sub-step limit.
     pub fn set_step(&mut self, max_step_s: f64, max_temperature_step_k: Option<f64>) {
-        self.max_step = max_step_s;
-        self.max_dt_k = max_temperature_step_k;
+        self.settle();
+        self.settings.max_step_s = max_step_s;
+        self.settings.max_temperature_step_k = max_temperature_step_k;
+        self.restart();
     }
 
-    /// Overrides the fraction limit of the outer step (`None`: fixed outer steps of
-    /// `max_step_s`, as the accuracy sweeps use).
-    pub fn set_fraction_step(&mut self, max_fraction_step: Option<f64>) {
-        self.max_dxi = max_fraction_step;
+    /// Overrides the error-controlled method's tolerances (`rtol`, and the absolute ones in K
+    /// and fraction).
+    pub fn set_tolerance(&mut self, rtol: f64, atol_k: f64, atol_fraction: f64) {
+        self.settle();
+        self.settings.rtol = rtol;
+        self.settings.atol_k = atol_k;
+        self.settings.atol_fraction = atol_fraction;
+        self.restart();
+    }
+
+    /// Overrides the mechanics' fraction tolerance.
+    pub fn set_fraction_tolerance(&mut self, tolerance: f64) {
+        self.fraction_tolerance = tolerance;
+    }
+
+    /// The integration settings in force.
+    pub fn settings(&self) -> CoilSettings {
+        self.settings
+    }
+
+    /// Brings every coil's committed state exactly to the world's time (no step runs ahead):
+    /// the state then is the method's own step end, as at a switching instant.
+    pub fn settle(&mut self) {
+        let Some(wire) = self.wire.as_ref() else {
+            return;
+        };
+        let t = self.time;
+        for (c, k) in self.coils.iter_mut().zip(&mut self.knots) {
+            // landing a step that was accepted already cannot fail: it is the same step,
+            // shortened; a failure leaves the coil where it is
+            let _ = wire.land(c, t, &self.settings, &mut self.counters, k);
+        }
+        *self.view.get_mut() = None;
     }
 
     /// Simulated time (s).
@@ -509,13 +613,13 @@ impl World {
     }
 
     /// Integrates from `time()` to `until` (s) with gate duty `gates[ch]` ∈ [0, 1] held over the
-    /// interval; steps land on `until` exactly. PWM below full duty is averaged or switched at
-    /// `pwm_hz` with exact edges, as the scene says.
+    /// interval; a coil whose duty changes switches exactly at `time()`. PWM below full duty is
+    /// averaged or switched at `pwm_hz` with exact edges, as the scene says.
     ///
     /// # Errors
     /// Bad gates or time (checked before anything moves: the world is unchanged), non-finite
-    /// state, kinematic domain violation, or mechanics failure (the world stops mid-step and
-    /// must not be advanced further; the board turns every channel off).
+    /// state, failed step control, kinematic domain violation, or mechanics failure (the world
+    /// stops mid-step and must not be advanced further; the board turns every channel off).
     pub fn advance(&mut self, until: f64, gates: &[f64]) -> Result<(), PhysicsError> {
         if gates.len() != self.channels {
             return Err(PhysicsError::GateCount {
@@ -540,91 +644,130 @@ impl World {
             self.time = until;
             return Ok(());
         };
-        while self.time < until {
-            let t0 = self.time;
-            let mut t1 = t0 + self.max_step;
-            if t1 >= until || until - t1 < 1e-12 * until.max(1.0) {
-                t1 = until;
+        *self.view.get_mut() = None;
+        let t0 = self.time;
+        let exact = !self.settings.method.is_adaptive();
+        for (i, (coil, knots)) in self.coils.iter_mut().zip(&mut self.knots).enumerate() {
+            let fail = |e: CoilError| PhysicsError::from_coil_error(e, i);
+            if gates[i] != coil.duty {
+                wire.switch(coil, t0, gates[i], &self.settings, &mut self.counters, knots)
+                    .map_err(fail)?;
             }
-            if self.method == Method::Exponential
-                && self
-                    .coils
-                    .iter()
-                    .enumerate()
-                    .all(|(i, c)| wire.is_quiet(c, until - t0, gates[i]))
-            {
-                // Nothing can transform before `until`: the exact linear step covers it all.
-                t1 = until;
-            } else if let Some(dxi) = self.max_dxi.filter(|&d| d < 1.0) {
-                // (A limit of 1 cannot bind: no fraction moves by more than 1, so it means
-                // fixed outer steps.) Limit the outer (mechanics/ground) step by the fastest transformation, also
-                // inside a short call, so the radii stay near-linear over every step (the
-                // ground lands its anchor changes on that linear path).
-                let rate = self
-                    .coils
-                    .iter()
-                    .enumerate()
-                    .map(|(i, c)| wire.fraction_rate(c, gates[i]))
-                    .fold(0.0, f64::max);
-                let mut h = if rate > 0.0 {
-                    (dxi / rate).clamp(MIN_OUTER_STEP_S.min(self.max_step), self.max_step)
-                } else {
-                    self.max_step
-                };
-                // Stop where a coil enters its transformation band, so the fraction limit
-                // takes over from there.
-                for (i, c) in self.coils.iter().enumerate() {
-                    if let Some(te) = wire.time_to_band(c, h, gates[i]) {
-                        h = h.min(te.max(MIN_OUTER_STEP_S));
-                    }
-                }
-                let limited = t0 + h;
-                if limited < t1 && until - limited >= 1e-12 * until.max(1.0) {
-                    t1 = limited;
-                }
-            }
-            for (i, coil) in self.coils.iter_mut().enumerate() {
-                let duty = gates[i];
-                wire.advance(
-                    coil,
-                    t0,
-                    t1,
-                    duty,
-                    self.pwm_switched,
-                    self.method,
-                    self.max_dt_k,
-                    &mut self.counters,
-                )
-                .map_err(|e| PhysicsError::NonFinite {
-                    time_s: e.time_s,
+            wire.cover(coil, until, exact, &self.settings, &mut self.counters, knots)
+                .map_err(fail)?;
+            if coil.temperature_c < self.ambient_c - 1e3 {
+                return Err(PhysicsError::NonFinite {
+                    time_s: coil.track.time,
                     segment: i,
-                })?;
-                self.xis[i] = coil.xi;
-                if coil.temperature_c < self.ambient_c - 1e3 {
-                    return Err(PhysicsError::NonFinite {
-                        time_s: t1,
-                        segment: i,
-                    });
+                });
+            }
+        }
+        self.time = until;
+        self.solve_mechanics_events(until)
+    }
+
+    /// Re-solves the mechanics at every instant in `(scanned_to, until]` where a fraction has
+    /// moved by the tolerance since the last solve ([`sync`]).
+    fn solve_mechanics_events(&mut self, until: f64) -> Result<(), PhysicsError> {
+        let Some(wire) = self.wire.as_ref() else {
+            return Ok(());
+        };
+        if self.mechanics.is_none() {
+            for k in &mut self.knots {
+                let last = k.last().copied();
+                k.clear();
+                k.extend(last);
+            }
+            self.scanned_to = until;
+            return Ok(());
+        }
+        loop {
+            let mut first: Option<f64> = None;
+            for (i, (k, c)) in self.knots.iter().zip(&self.coils).enumerate() {
+                let tail = wire.pending_knot(c);
+                let reference = self.solved_xis[i];
+                if let Some(t) = sync::first_departure(
+                    k,
+                    tail,
+                    self.scanned_to,
+                    until,
+                    reference,
+                    self.fraction_tolerance,
+                ) && first.is_none_or(|f| t < f)
+                {
+                    first = Some(t);
                 }
             }
-            if let Some(m) = self.mechanics.as_mut() {
-                let changed = self.xis.iter().zip(&self.solved_xis).any(|(a, b)| a != b);
-                if changed {
-                    self.radii_before.copy_from_slice(&m.radii);
-                    let iters = m
-                        .solve(&self.xis)
-                        .map_err(|f| PhysicsError::from_mechanics(f, t1))?;
-                    self.counters.mechanics_solves += 1;
-                    self.counters.factorisations += u64::from(iters);
-                    self.solved_xis.copy_from_slice(&self.xis);
-                    if let Some(g) = self.ground.as_mut() {
-                        g.update(&m.lengths, &self.radii_before, &m.radii);
-                    }
-                }
+            let Some(te) = first else {
+                break;
+            };
+            for (i, (k, c)) in self.knots.iter().zip(&self.coils).enumerate() {
+                self.xis[i] = sync::fraction_at(k, wire.pending_knot(c), te);
             }
-            self.time = t1;
+            solve_mechanics_at(
+                MechanicsParts {
+                    mechanics: &mut self.mechanics,
+                    ground: &mut self.ground,
+                    radii_before: &mut self.radii_before,
+                    solved_xis: &mut self.solved_xis,
+                    counters: &mut self.counters,
+                },
+                &self.xis,
+                te,
+            )?;
+            self.scanned_to = te;
+        }
+        self.scanned_to = until;
+        for k in &mut self.knots {
+            sync::prune(k, until);
         }
         Ok(())
+    }
+
+    /// The readings' view at the world's time (built on first use after each advance).
+    fn view(&self) -> std::cell::Ref<'_, View> {
+        {
+            let mut slot = self.view.borrow_mut();
+            if slot.as_ref().is_none_or(|v| v.time != self.time) {
+                *slot = Some(self.build_view());
+            }
+        }
+        std::cell::Ref::map(self.view.borrow(), |v| {
+            v.as_ref().unwrap_or_else(|| unreachable!("the view was just built"))
+        })
+    }
+
+    fn build_view(&self) -> View {
+        let coils: Vec<CoilState> = match self.wire.as_ref() {
+            Some(w) => self
+                .coils
+                .iter()
+                .map(|c| w.view(c, self.time, &self.settings))
+                .collect(),
+            None => Vec::new(),
+        };
+        let mut mechanics = None;
+        let mut ground = None;
+        if let Some(m) = self.mechanics.as_ref() {
+            let xis: Vec<f64> = coils.iter().map(|c| c.xi).collect();
+            if xis != self.solved_xis {
+                let mut fresh = m.clone();
+                if fresh.solve(&xis).is_ok() {
+                    if let Some(g) = self.ground.as_ref() {
+                        let mut moved = g.clone();
+                        moved.update(&fresh.lengths, &m.radii, &fresh.radii);
+                        ground = Some(moved);
+                    }
+                    mechanics = Some(fresh);
+                }
+            }
+        }
+        View {
+            time: self.time,
+            coils,
+            mechanics,
+            ground,
+        }
     }
 
     /// One 10-bit ADC sample (0..=1023) of hall channel `ch` now, with the scene's seeded noise.
@@ -636,32 +779,44 @@ impl World {
         if ch >= self.adc_channels {
             return 0;
         }
-        match (self.hall.as_mut(), self.mechanics.as_ref()) {
-            (Some(h), Some(m)) => m.radii.get(ch).map(|&r| h.sample(r)).unwrap_or(0),
+        let radius = {
+            let v = self.view();
+            v.mechanics
+                .as_ref()
+                .or(self.mechanics.as_ref())
+                .and_then(|m| m.radii.get(ch).copied())
+        };
+        match (self.hall.as_mut(), radius) {
+            (Some(h), Some(r)) => h.sample(r),
             _ => 0,
         }
     }
 
     /// Noise-free field part of the hall output of channel `ch` (V), if simulated.
     pub fn hall_field_voltage(&self, ch: usize) -> Option<f64> {
-        let (h, m) = (self.hall.as_ref()?, self.mechanics.as_ref()?);
+        let v = self.view();
+        let m = v.mechanics.as_ref().or(self.mechanics.as_ref())?;
+        let h = self.hall.as_ref()?;
         m.radii.get(ch).map(|&r| h.field_voltage(r))
     }
 
     /// Ground-truth snapshot.
     pub fn truth(&self) -> Truth {
+        let view = self.view();
+        let mech = view.mechanics.as_ref().or(self.mechanics.as_ref());
+        let ground = view.ground.as_ref().or(self.ground.as_ref());
         let n = self.channels;
         let mut segments = Vec::with_capacity(n);
         let mut energy = 0.0;
         let mut mesh_max = self.ambient_c;
         let mut wire_max = self.ambient_c;
         for i in 0..n {
-            let coil = self.coils.get(i);
+            let coil = view.coils.get(i);
             let (current, power) = match (self.wire.as_ref(), coil) {
                 (Some(w), Some(c)) => w.current_and_power(c),
                 _ => (0.0, 0.0),
             };
-            let (radius, length, tension) = match self.mechanics.as_ref() {
+            let (radius, length, tension) = match mech {
                 Some(m) => {
                     let r = m.radii[i];
                     let xi = coil.map(|c| c.xi).unwrap_or(1.0);
@@ -669,7 +824,7 @@ impl World {
                 }
                 None => (0.0, 0.0, 0.0),
             };
-            let (position, load) = match (self.ground.as_ref(), self.mechanics.as_ref()) {
+            let (position, load) = match (ground, mech) {
                 (Some(g), _) => (g.centre_position(i), g.loads[i]),
                 (None, Some(m)) => (
                     -(m.lengths[..i].iter().sum::<f64>() + 0.5 * m.lengths[i]),
@@ -700,45 +855,20 @@ impl World {
         Truth {
             time_s: self.time,
             segments,
-            body_position_m: self
-                .ground
-                .as_ref()
-                .map(|g| g.head_position_m)
-                .unwrap_or(0.0),
+            body_position_m: ground.map(|g| g.head_position_m).unwrap_or(0.0),
             energy_j: energy,
-            tendon_length_m: self
-                .mechanics
-                .as_ref()
-                .map(|m| m.total_length())
-                .unwrap_or(0.0),
-            tendon_tension_n: self.mechanics.as_ref().map(|m| m.tension_n).unwrap_or(0.0),
+            tendon_length_m: mech.map(|m| m.total_length()).unwrap_or(0.0),
+            tendon_tension_n: mech.map(|m| m.tension_n).unwrap_or(0.0),
             mesh_temperature_max_c: mesh_max,
             wire_temperature_max_c: wire_max,
-            damage: self.damage(),
+            damage: damage_of(&view.coils),
         }
     }
 
     /// Every wire past its damage limit and every mesh past its glass transition so far, in
     /// segment order (wire before mesh).
     pub fn damage(&self) -> Vec<Damage> {
-        let mut out = Vec::new();
-        for (segment, c) in self.coils.iter().enumerate() {
-            if let Some(exceedance) = c.wire_damage {
-                out.push(Damage {
-                    segment,
-                    part: DamagedPart::Wire,
-                    exceedance,
-                });
-            }
-            if let Some(exceedance) = c.mesh_damage {
-                out.push(Damage {
-                    segment,
-                    part: DamagedPart::Mesh,
-                    exceedance,
-                });
-            }
-        }
-        out
+        damage_of(&self.view().coils)
     }
 
     /// Energy bookkeeping over all coils.
@@ -750,7 +880,7 @@ impl World {
             latent_j: 0.0,
         };
         if let Some(w) = self.wire.as_ref() {
-            for c in &self.coils {
+            for c in &self.view().coils {
                 b.input_j += c.energy_in_j;
                 b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c);
                 b.convected_j += c.energy_convected_j;
@@ -765,31 +895,81 @@ impl World {
         self.wire.as_ref()
     }
 
-    /// Thermal/phase state of coil `i`.
-    pub fn coil(&self, i: usize) -> Option<&CoilState> {
-        self.coils.get(i)
+    /// Thermal/phase state of coil `i` at the world's time.
+    pub fn coil(&self, i: usize) -> Option<CoilState> {
+        self.view().coils.get(i).cloned()
     }
 
-    /// The mechanics, if active.
+    /// The mechanics as last solved (at the fractions of the last mechanics event).
     pub fn mechanics(&self) -> Option<&Mechanics> {
         self.mechanics.as_ref()
     }
 
-    /// The ground model, if active.
+    /// The ground model, as last moved.
     pub fn ground(&self) -> Option<&Ground> {
         self.ground.as_ref()
     }
 
-    /// Rhombus-chain body profile (eqs. 3–5): `(z, r)` rings from the head backwards.
+    /// Rhombus-chain body profile (eqs. 3–5): `(z, r)` rings from the head backwards, at the
+    /// current fractions.
     ///
     /// # Errors
     /// [`PhysicsError::Domain`] if eq. 4's argument leaves its domain.
     pub fn body_profile(&self) -> Result<Vec<(f64, f64)>, PhysicsError> {
-        match self.mechanics.as_ref() {
+        let view = self.view();
+        match view.mechanics.as_ref().or(self.mechanics.as_ref()) {
             Some(m) => m
                 .profile()
                 .map_err(|f| PhysicsError::from_mechanics(f, self.time)),
             None => Ok(Vec::new()),
         }
     }
+}
+
+/// The parts of a world a mechanics solve changes.
+struct MechanicsParts<'a> {
+    mechanics: &'a mut Option<Mechanics>,
+    ground: &'a mut Option<Ground>,
+    radii_before: &'a mut Vec<f64>,
+    solved_xis: &'a mut Vec<f64>,
+    counters: &'a mut Counters,
+}
+
+/// Solves the mechanics at the fractions `xis` (time `t`) and moves the ground.
+fn solve_mechanics_at(p: MechanicsParts<'_>, xis: &[f64], t: f64) -> Result<(), PhysicsError> {
+    let Some(m) = p.mechanics.as_mut() else {
+        return Ok(());
+    };
+    p.radii_before.copy_from_slice(&m.radii);
+    let iters = m
+        .solve(xis)
+        .map_err(|f| PhysicsError::from_mechanics(f, t))?;
+    p.counters.mechanics_solves += 1;
+    p.counters.factorisations += u64::from(iters);
+    p.solved_xis.copy_from_slice(xis);
+    if let Some(g) = p.ground.as_mut() {
+        g.update(&m.lengths, p.radii_before, &m.radii);
+    }
+    Ok(())
+}
+
+fn damage_of(coils: &[CoilState]) -> Vec<Damage> {
+    let mut out = Vec::new();
+    for (segment, c) in coils.iter().enumerate() {
+        if let Some(exceedance) = c.wire_damage {
+            out.push(Damage {
+                segment,
+                part: DamagedPart::Wire,
+                exceedance,
+            });
+        }
+        if let Some(exceedance) = c.mesh_damage {
+            out.push(Damage {
+                segment,
+                part: DamagedPart::Mesh,
+                exceedance,
+            });
+        }
+    }
+    out
 }

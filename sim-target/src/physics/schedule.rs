@@ -51,8 +51,14 @@ impl GaitSchedule {
         }
     }
 
-    fn slot_s(&self) -> f64 {
-        self.period_s / self.segments.max(1) as f64
+    /// Slot length (ns): the schedule's clock counts whole nanoseconds, so a time built by
+    /// repeated addition (which drifts by picoseconds) still finds the slot it is in.
+    fn slot_ns(&self) -> u64 {
+        (to_ns(self.period_s) / self.segments.max(1) as u64).max(1)
+    }
+
+    fn pulse_ns(&self) -> u64 {
+        to_ns(self.pulse_s)
     }
 
     /// True if segment `seg` is contracted in slot `k`.
@@ -65,22 +71,24 @@ impl GaitSchedule {
         })
     }
 
-    /// Fills `gates` with the duties at time `t` (right-continuous). A pulse longer than a
-    /// slot overlaps the following slots, as in the firmware.
+    /// Fills `gates` with the duties at time `t` (right-continuous; `t` is read to the
+    /// nearest nanosecond). A pulse longer than a slot overlaps the following slots, as in the
+    /// firmware.
     pub fn gates_at(&self, t: f64, gates: &mut [f64]) {
-        let slot_s = self.slot_s();
-        let n = self.segments.max(1);
-        let k_abs = (t / slot_s + 1e-9).floor().max(0.0) as u64;
-        let back = (self.pulse_s / slot_s).ceil() as u64 + 1;
+        let slot = self.slot_ns();
+        let n = self.segments.max(1) as u64;
+        let now = to_ns(t);
+        let k_abs = now / slot;
+        let back = self.pulse_ns().div_ceil(slot) + 1;
         for g in gates.iter_mut() {
             *g = 0.0;
         }
         for k in k_abs.saturating_sub(back)..=k_abs {
-            let start = k as f64 * slot_s;
-            if t >= start - 1e-12 && t < start + self.pulse_s - 1e-12 {
-                let slot = (k % n as u64) as usize;
+            let start = k * slot;
+            if now >= start && now < start + self.pulse_ns() {
+                let slot_index = (k % n) as usize;
                 for (seg, g) in gates.iter_mut().enumerate() {
-                    if self.contracted(slot, seg) {
+                    if self.contracted(slot_index, seg) {
                         *g = self.duty;
                     }
                 }
@@ -88,19 +96,34 @@ impl GaitSchedule {
         }
     }
 
-    /// The first switching instant strictly after `t` (a slot start or a pulse end).
+    /// The first switching instant strictly after `t` (a slot start or a pulse end), on the
+    /// nanosecond grid.
     pub fn next_switch(&self, t: f64) -> f64 {
-        let slot_s = self.slot_s();
-        let k_abs = (t / slot_s + 1e-9).floor().max(0.0) as u64;
-        let back = (self.pulse_s / slot_s).ceil() as u64 + 1;
-        let mut next = (k_abs + 1) as f64 * slot_s;
+        let slot = self.slot_ns();
+        let now = to_ns(t);
+        let k_abs = now / slot;
+        let back = self.pulse_ns().div_ceil(slot) + 1;
+        let mut next = (k_abs + 1) * slot;
         for k in k_abs.saturating_sub(back)..=k_abs {
-            let end = k as f64 * slot_s + self.pulse_s;
-            if end > t + 1e-12 && end < next {
+            let end = k * slot + self.pulse_ns();
+            if end > now && end < next {
                 next = end;
             }
         }
-        next
+        next as f64 / 1e9
+    }
+
+    /// Every switching instant in `(0, duration_s)` (the slot starts and pulse ends).
+    pub fn switches(&self, duration_s: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        let mut t = 0.0;
+        loop {
+            t = self.next_switch(t);
+            if t >= duration_s - 1e-12 {
+                return out;
+            }
+            out.push(t);
+        }
     }
 
     /// Runs the schedule on `world` from its current time for `duration_s`, calling
@@ -130,5 +153,35 @@ impl GaitSchedule {
             }
         }
         Ok(())
+    }
+}
+
+/// Seconds to whole nanoseconds (negative and non-finite times read as 0).
+fn to_ns(t: f64) -> u64 {
+    if t.is_finite() && t > 0.0 {
+        (t * 1e9).round() as u64
+    } else {
+        0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_clock_built_by_repeated_addition_finds_the_pulse_on_time() {
+        let s = GaitSchedule::short_wave(5, 2.5, 0.2);
+        let mut gates = [0.0; 5];
+        // 1e-5 added 50 000 times drifts below 0.5 s by picoseconds
+        let mut t = 0.0;
+        for _ in 0..50_000 {
+            t += 1e-5;
+        }
+        assert!(t != 0.5);
+        s.gates_at(t, &mut gates);
+        assert_eq!(gates, [0.0, 1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(s.next_switch(t), 0.7);
+        assert_eq!(s.switches(1.0), vec![0.2, 0.5, 0.7]);
     }
 }

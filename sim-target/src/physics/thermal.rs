@@ -23,7 +23,8 @@
 //! extra heat capacity `−m·L·∂ξ/∂T`; with `rate` kinetics ξ is a state relaxing to the branch
 //! value with rate k (stiff).
 
-use crate::numerics::{Counters, Method, phi12, phi12_2x2};
+use super::coil::Track;
+use crate::numerics::ode::{EventValues, Lag, SmallOde, flush};
 use crate::scene::{
     HysteronShape, MeshThermalSpec, PhaseKinetics, PhaseSpec, SupplySpec, WireSpec,
 };
@@ -289,6 +290,8 @@ pub struct CoilState {
     pub wire_damage: Option<Exceedance>,
     /// When and how far the mesh passed [`WireModel::glass_transition_c`], if it did.
     pub mesh_damage: Option<Exceedance>,
+    /// The integrator's memory (committed time, step proposal, the step running ahead).
+    pub track: Track,
 }
 
 /// A temperature that passed its limit: when it first did, and its highest value so far.
@@ -306,18 +309,11 @@ pub struct Exceedance {
 
 /// How the wire temperature moved over one step (for the mesh lag and the peaks inside it).
 #[derive(Debug, Clone, Copy)]
-enum Path {
+pub(crate) enum Path {
     /// `T(t) = T∞ + (T₀ − T∞)·e^{−λt}` (exact steps outside the transformation band).
     Exponential { t_inf: f64, lambda: f64 },
-    /// Straight from the start to the end value (short sub-steps inside the band).
+    /// Straight from the start to the end value (fixed-step methods).
     Linear,
-}
-
-/// Thermal step failure.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NonFinite {
-    /// Time at which it happened (s).
-    pub time_s: f64,
 }
 
 impl WireModel {
@@ -419,78 +415,78 @@ impl WireModel {
             duty: 0.0,
             wire_damage: None,
             mesh_damage: None,
+            track: Track::default(),
         }
     }
 
-    /// Power-law RHS of the algebraic model: returns (F = dT/dt, J = dF/dT, P, dP/dT).
-    fn rhs_algebraic(
-        &self,
-        branch: &Branch,
-        t: f64,
-        duty: f64,
-        with_jacobian: bool,
-    ) -> (f64, f64, f64, f64) {
-        let (xi, xi_t, xi_tt) = if self.kinetics.is_some() {
-            let x = branch.xi(&self.hysteron, t);
-            (x.v, x.d1, x.d2)
+    /// The external heat balance `P − h·A·(T − T_amb)` at temperature `t`, fraction `xi` and
+    /// instantaneous duty `duty` (the sign of dT/dt without latent heat).
+    fn heat_balance(&self, t: f64, xi: f64, duty: f64) -> f64 {
+        let (p, _) = self.power(duty, self.resistance(xi.clamp(0.0, 1.0)));
+        p - self.conductance_w_k * (t - self.ambient_c)
+    }
+
+    /// The ODE of one coil with algebraic (or no) kinetics, state `[T]`, between two events
+    /// at instantaneous duty `duty` on `branch`.
+    pub fn algebraic_ode<'a>(&'a self, branch: &'a Branch, duty: f64) -> AlgebraicOde<'a> {
+        AlgebraicOde {
+            wire: self,
+            branch,
+            duty,
+        }
+    }
+
+    /// The ODE of one coil with rate kinetics, state `[T, ξ]`.
+    pub fn rate_ode<'a>(&'a self, branch: &'a Branch, duty: f64) -> RateOde<'a> {
+        RateOde {
+            wire: self,
+            branch,
+            duty,
+        }
+    }
+
+    /// Dimension of the ODE (1: T; 2: T and ξ).
+    pub fn dimension(&self) -> usize {
+        if self.kinetics == Some(PhaseKinetics::Rate) {
+            2
         } else {
-            (1.0, 0.0, 0.0)
-        };
-        let r = self.resistance(xi);
-        let (p, dp_dr) = self.power(duty, r);
-        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
-        let n = p - self.conductance_w_k * (t - self.ambient_c);
-        let cap = self.heat_capacity_j_k - self.latent_j * xi_t;
-        let f = n / cap;
-        if !with_jacobian {
-            return (f, 0.0, p, 0.0);
+            1
         }
-        let p_t = dp_dr * r_xi * xi_t;
-        let n_t = p_t - self.conductance_w_k;
-        let cap_t = -self.latent_j * xi_tt;
-        let j = (n_t * cap - n * cap_t) / (cap * cap);
-        (f, j, p, p_t)
     }
 
-    /// RHS of the rate model: (dT/dt, dξ/dt), Jacobian, P and dP/dξ.
-    fn rhs_rate(
-        &self,
-        branch: &Branch,
-        t: f64,
-        xi: f64,
-        duty: f64,
-    ) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
-        let eq = branch.xi(&self.hysteron, t);
-        let k = self.rate_per_s;
-        let dxi = -k * (xi - eq.v);
-        let r = self.resistance(xi.clamp(0.0, 1.0));
-        let (p, dp_dr) = self.power(duty, r);
-        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
-        let p_xi = dp_dr * r_xi;
-        let c = self.heat_capacity_j_k;
-        let dt = (p - self.conductance_w_k * (t - self.ambient_c) + self.latent_j * dxi) / c;
-        let j = [
-            [
-                (-self.conductance_w_k + self.latent_j * k * eq.d1) / c,
-                (p_xi - self.latent_j * k) / c,
-            ],
-            [k * eq.d1, -k],
-        ];
-        ([dt, dxi], j, p, p_xi)
+    /// Writes an ODE state back into the coil (ξ from the branch for algebraic kinetics).
+    pub fn set_state(&self, s: &mut CoilState, y: &[f64; 2]) {
+        s.temperature_c = y[0];
+        match self.kinetics {
+            Some(PhaseKinetics::Rate) => s.xi = y[1].clamp(0.0, 1.0),
+            Some(PhaseKinetics::Algebraic) => s.xi = s.branch.xi(&self.hysteron, y[0]).v,
+            None => {}
+        }
     }
 
-    /// Branch decision (an event at a step boundary, never inside the derivative): the branch
-    /// follows the sign of the external heat balance `N = P − h·A·(T − T_amb)` (the sign of
-    /// dT/dt in the algebraic model), reversing at the current state only when `N` opposes the
-    /// branch by more than the dead band `h·A·dead_band_k` (a temperature dead band about the
-    /// equilibrium temperature).
-    fn update_branch(&self, s: &mut CoilState, duty: f64) {
+    /// ξ and dξ/dt of a state with derivative `f` (for interpolating the fraction).
+    pub fn fraction_and_rate(&self, branch: &Branch, y: &[f64; 2], f: &[f64; 2]) -> (f64, f64) {
+        match self.kinetics {
+            Some(PhaseKinetics::Rate) => (y[1].clamp(0.0, 1.0), f[1]),
+            Some(PhaseKinetics::Algebraic) => {
+                let x = branch.xi(&self.hysteron, y[0]);
+                (x.v, x.d1 * f[0])
+            }
+            None => (1.0, 0.0),
+        }
+    }
+
+    /// Branch decision (an event, never inside the derivative): the branch follows the sign of
+    /// the external heat balance `N = P − h·A·(T − T_amb)` (the sign of dT/dt in the algebraic
+    /// model), reversing at the current state only when `N` opposes the branch by more than
+    /// the dead band `h·A·dead_band_k` (a temperature dead band about the equilibrium
+    /// temperature). Returns whether it reversed.
+    pub fn update_branch(&self, s: &mut CoilState, duty: f64) -> bool {
         if self.kinetics.is_none() {
-            return;
+            return false;
         }
         let t = s.temperature_c;
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let n = p - self.conductance_w_k * (t - self.ambient_c);
+        let n = self.heat_balance(t, s.xi, duty);
         let band = self.conductance_w_k * self.dead_band_k;
         let dir = s.branch.direction;
         let reverse = match dir {
@@ -502,223 +498,29 @@ impl WireModel {
                 Direction::Heating => Direction::Cooling,
                 Direction::Cooling => Direction::Heating,
             };
-            s.branch = Branch::new(&self.hysteron, new_dir, t, s.xi);
-            if self.kinetics == Some(PhaseKinetics::Algebraic) {
-                // Keep ξ exactly continuous.
-                s.xi = s.branch.xi(&self.hysteron, t).v;
-            }
+            self.rebranch(s, new_dir);
         } else {
             match dir {
                 Direction::Heating => s.branch.extreme_c = s.branch.extreme_c.max(t),
                 Direction::Cooling => s.branch.extreme_c = s.branch.extreme_c.min(t),
             }
         }
+        reverse
     }
 
-    /// Exact linear prediction `(T(h), ∫₀ʰ (T − T_amb) dt, P)` with ξ frozen at its value now.
-    fn linear_solution(&self, s: &CoilState, h: f64, duty: f64) -> (f64, f64, f64) {
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let lambda = self.conductance_w_k / self.heat_capacity_j_k;
-        let t_eq = self.ambient_c + p / self.conductance_w_k;
-        let decay = (-lambda * h).exp();
-        let t1 = t_eq + (s.temperature_c - t_eq) * decay;
-        let excess = (t_eq - self.ambient_c) * h
-            + (s.temperature_c - t_eq) * (-(-lambda * h).exp_m1()) / lambda;
-        (t1, excess, p)
-    }
-
-    /// True if ξ cannot change over `h` (thermal-only; or algebraic cosine branch whose active
-    /// band the exact linear trajectory does not touch); then takes the exact step and returns
-    /// true. The linear solution is exact there, for any `h`.
-    pub fn is_quiet(&self, s: &CoilState, h: f64, duty: f64) -> bool {
-        self.quiet_solution(s, h, duty).is_some()
-    }
-
-    /// The exact linear solution over `h` if ξ cannot change over it (see [`Self::is_quiet`]).
-    fn quiet_solution(&self, s: &CoilState, h: f64, duty: f64) -> Option<(f64, f64, f64)> {
-        match self.kinetics {
-            None => Some(self.linear_solution(s, h, duty)),
-            Some(PhaseKinetics::Rate) => None,
-            Some(PhaseKinetics::Algebraic) => {
-                if self.hysteron.shape != HysteronShape::Cosine {
-                    return None;
-                }
-                let b = &s.branch;
-                let (lo, hi, frozen) = match b.direction {
-                    Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f, s.xi <= 0.0),
-                    Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s, s.xi >= 1.0),
-                };
-                let sol = self.linear_solution(s, h, duty);
-                if frozen || b.norm < NORM_FLOOR {
-                    return Some(sol);
-                }
-                let (a, c) = (s.temperature_c.min(sol.0), s.temperature_c.max(sol.0));
-                (c <= lo || a >= hi).then_some(sol)
-            }
+    /// Starts a new branch in direction `dir` at the coil's current state (ξ kept exactly
+    /// continuous).
+    pub(crate) fn rebranch(&self, s: &mut CoilState, dir: Direction) {
+        let t = s.temperature_c;
+        s.branch = Branch::new(&self.hysteron, dir, t, s.xi);
+        if self.kinetics == Some(PhaseKinetics::Algebraic) {
+            s.xi = s.branch.xi(&self.hysteron, t).v;
         }
     }
 
-    fn step_quiet(&self, s: &mut CoilState, h: f64, duty: f64) -> bool {
-        let Some((t1, excess, p)) = self.quiet_solution(s, h, duty) else {
-            return false;
-        };
-        s.energy_in_j += p * h;
-        s.energy_convected_j += self.conductance_w_k * excess;
-        s.temperature_c = t1;
-        true
-    }
-
-    fn exact_linear_step(&self, s: &mut CoilState, h: f64, duty: f64) {
-        let (t1, excess, p) = self.linear_solution(s, h, duty);
-        s.energy_in_j += p * h;
-        s.energy_convected_j += self.conductance_w_k * excess;
-        s.temperature_c = t1;
-    }
-
-    /// Estimated |dξ/dt| now along the branch (the slow manifold for rate kinetics): used to
-    /// limit the outer (mechanics) step.
-    pub fn fraction_rate(&self, s: &CoilState, duty: f64) -> f64 {
-        if self.kinetics.is_none() {
-            return 0.0;
-        }
-        let x = s.branch.xi(&self.hysteron, s.temperature_c);
-        if x.d1 == 0.0 {
-            return 0.0;
-        }
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let n = p - self.conductance_w_k * (s.temperature_c - self.ambient_c);
-        let cap = self.heat_capacity_j_k - self.latent_j * x.d1;
-        (x.d1 * n / cap).abs()
-    }
-
-    /// dT/dt now (for the sub-step count).
-    fn rate_now(&self, s: &CoilState, duty: f64) -> f64 {
-        match self.kinetics {
-            Some(PhaseKinetics::Rate) => self.rhs_rate(&s.branch, s.temperature_c, s.xi, duty).0[0],
-            _ => {
-                self.rhs_algebraic(&s.branch, s.temperature_c, duty, false)
-                    .0
-            }
-        }
-    }
-
-    /// Advances one coil over `[t0, t1]` with gate duty `duty`, PWM switched at `pwm_hz` if
-    /// `switched`, with at most `max_dt_k` kelvin per sub-step.
-    #[allow(clippy::too_many_arguments)]
-    pub fn advance(
-        &self,
-        s: &mut CoilState,
-        t0: f64,
-        t1: f64,
-        duty: f64,
-        switched: Option<f64>,
-        method: Method,
-        max_dt_k: Option<f64>,
-        counters: &mut Counters,
-    ) -> Result<(), NonFinite> {
-        s.duty = duty;
-        match switched {
-            Some(pwm_hz) if duty > 0.0 && duty < 1.0 => {
-                let period = 1.0 / pwm_hz;
-                let mut a = t0;
-                while a < t1 {
-                    let k = (a / period + 1e-9).floor();
-                    let start = k * period;
-                    let off_edge = start + duty * period;
-                    let next = start + period;
-                    let (b, d) = if a < off_edge - 1e-15 {
-                        (off_edge.min(t1), 1.0)
-                    } else {
-                        (next.min(t1), 0.0)
-                    };
-                    if b <= a {
-                        break;
-                    }
-                    self.advance_piece(s, a, b, d, method, max_dt_k, counters)?;
-                    a = b;
-                }
-                s.duty = duty;
-                Ok(())
-            }
-            _ => self.advance_piece(s, t0, t1, duty, method, max_dt_k, counters),
-        }
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn advance_piece(
-        &self,
-        s: &mut CoilState,
-        t0: f64,
-        t1: f64,
-        duty: f64,
-        method: Method,
-        max_dt_k: Option<f64>,
-        counters: &mut Counters,
-    ) -> Result<(), NonFinite> {
-        let span = t1 - t0;
-        if span <= 0.0 {
-            return Ok(());
-        }
-        // Event: branch decision at the switching instant.
-        self.update_branch(s, duty);
-        let mut t = t0;
-        let mut guard = 0u32;
-        while t < t1 && guard < 4_000_000 {
-            guard += 1;
-            let rem = t1 - t;
-            if method == Method::Exponential {
-                // Outside the active band the linear solution is exact for any step: jump to
-                // the end of the piece, or exactly onto the band edge.
-                let before = s.temperature_c;
-                let path = self.linear_path(s, duty);
-                if self.step_quiet(s, rem, duty) {
-                    self.finish_step(s, t, rem, before, path, counters);
-                    break;
-                }
-                if let Some(te) = self.time_to_band(s, rem, duty)
-                    && te > 1e-12
-                    && te < rem
-                {
-                    self.exact_linear_step(s, te, duty);
-                    self.finish_step(s, t, te, before, path, counters);
-                    self.update_branch(s, duty);
-                    t += te;
-                    continue;
-                }
-            }
-            let r = self.rate_now(s, duty);
-            counters.derivative_evaluations += 1;
-            let mut h = match max_dt_k {
-                Some(k) if r != 0.0 => (k / r.abs()).min(rem),
-                _ => rem,
-            };
-            if rem - h < 1e-9 * rem.max(1e-6) {
-                h = rem;
-            }
-            let before = s.temperature_c;
-            match (method, self.kinetics) {
-                (Method::Exponential, Some(PhaseKinetics::Rate)) => {
-                    self.step_exp_rate(s, h, duty, counters)
-                }
-                (Method::Exponential, _) => self.step_exp_algebraic(s, h, duty, counters),
-                (Method::Rk4, Some(PhaseKinetics::Rate)) => {
-                    self.step_rk4_rate(s, h, duty, counters)
-                }
-                (Method::Rk4, _) => self.step_rk4_algebraic(s, h, duty, counters),
-            }
-            if !(s.temperature_c.is_finite() && s.xi.is_finite() && s.energy_in_j.is_finite()) {
-                return Err(NonFinite { time_s: t + h });
-            }
-            self.update_branch(s, duty);
-            self.finish_step(s, t, h, before, Path::Linear, counters);
-            t = if h == rem { t1 } else { t + h };
-        }
-        Ok(())
-    }
-
-    /// The exact linear path from the state now at `duty` (ξ frozen): `(T∞, λ)`.
-    fn linear_path(&self, s: &CoilState, duty: f64) -> Path {
-        let (p, _) = self.power(duty, self.resistance(s.xi));
+    /// The exact path of the wire over a step in which ξ did not move: `(T∞, λ)` at `duty`.
+    pub(crate) fn linear_path(&self, xi: f64, duty: f64) -> Path {
+        let (p, _) = self.power(duty, self.resistance(xi));
         Path::Exponential {
             t_inf: self.ambient_c + p / self.conductance_w_k,
             lambda: self.conductance_w_k / self.heat_capacity_j_k,
@@ -727,16 +529,14 @@ impl WireModel {
 
     /// Book-keeping after a step from `start` (s) of length `h` from wire temperature `before`:
     /// the mesh lag along the wire's path, the peaks and any passed limit.
-    fn finish_step(
+    pub(crate) fn finish_step(
         &self,
         s: &mut CoilState,
         start: f64,
         h: f64,
         before: f64,
         path: Path,
-        counters: &mut Counters,
     ) {
-        counters.steps += 1;
         // the wire is monotone along either path: its extremes are at the ends
         let after = s.temperature_c;
         s.peak_temperature_c = s.peak_temperature_c.max(after);
@@ -751,37 +551,13 @@ impl WireModel {
             );
         }
         self.step_mesh(s, start, h, before, path);
-    }
-
-    /// Time until the exact linear trajectory (ξ frozen) reaches the active band's edge, if it
-    /// starts outside the band and heads into it within `h`.
-    pub fn time_to_band(&self, s: &CoilState, h: f64, duty: f64) -> Option<f64> {
-        if self.kinetics != Some(PhaseKinetics::Algebraic)
-            || self.hysteron.shape != HysteronShape::Cosine
-        {
-            return None;
+        if self.kinetics.is_some() {
+            let t = s.temperature_c;
+            match s.branch.direction {
+                Direction::Heating => s.branch.extreme_c = s.branch.extreme_c.max(t),
+                Direction::Cooling => s.branch.extreme_c = s.branch.extreme_c.min(t),
+            }
         }
-        let (lo, hi) = match s.branch.direction {
-            Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f),
-            Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s),
-        };
-        let t0 = s.temperature_c;
-        let edge = if t0 <= lo {
-            lo
-        } else if t0 >= hi {
-            hi
-        } else {
-            return None;
-        };
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let lambda = self.conductance_w_k / self.heat_capacity_j_k;
-        let t_eq = self.ambient_c + p / self.conductance_w_k;
-        let ratio = (edge - t_eq) / (t0 - t_eq);
-        if !(ratio > 0.0 && ratio < 1.0) {
-            return None;
-        }
-        let te = -ratio.ln() / lambda;
-        (te <= h).then_some(te)
     }
 
     /// The mesh lag `dTₘ/dt = (Tₐ + k·(T − Tₐ) − Tₘ)/τₘ` over the step, exact along the
@@ -820,84 +596,6 @@ impl WireModel {
             };
             record(&mut s.mesh_damage, tg, start + first, peak, start + peak_at);
         }
-    }
-
-    fn step_exp_algebraic(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
-        let t0 = s.temperature_c;
-        let (f, j, p, p_t) = self.rhs_algebraic(&s.branch, t0, duty, true);
-        c.derivative_evaluations += 1;
-        c.jacobian_evaluations += 1;
-        // The growth part of the Jacobian is capped at h·J ≤ 1/2: exact on the linear thermal
-        // part (J = −h·A/(m·c) < 0) and second order as h → 0, without the exponential
-        // overshoot a long step would take where the latent capacity collapses at the end of
-        // the band (J ≫ 0 there).
-        let (p1, p2) = phi12((h * j).min(0.5));
-        let dt = h * p1 * f;
-        let int_dev = h * h * p2 * f; // ∫₀ʰ (T(s) − T₀) ds
-        s.energy_in_j += h * p + p_t * int_dev;
-        s.energy_convected_j += self.conductance_w_k * (h * (t0 - self.ambient_c) + int_dev);
-        s.temperature_c = t0 + dt;
-        if self.kinetics.is_some() {
-            s.xi = s.branch.xi(&self.hysteron, s.temperature_c).v;
-        }
-    }
-
-    fn step_exp_rate(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
-        let (f, j, p, p_xi) = self.rhs_rate(&s.branch, s.temperature_c, s.xi, duty);
-        c.derivative_evaluations += 1;
-        c.jacobian_evaluations += 1;
-        let hj = [[h * j[0][0], h * j[0][1]], [h * j[1][0], h * j[1][1]]];
-        let (v1, v2) = phi12_2x2(hj, f);
-        let t0 = s.temperature_c;
-        let int_t = h * h * v2[0];
-        let int_xi = h * h * v2[1];
-        s.energy_in_j += h * p + p_xi * int_xi;
-        s.energy_convected_j += self.conductance_w_k * (h * (t0 - self.ambient_c) + int_t);
-        s.temperature_c = t0 + h * v1[0];
-        s.xi = (s.xi + h * v1[1]).clamp(0.0, 1.0);
-    }
-
-    fn step_rk4_algebraic(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
-        let g = self.conductance_w_k;
-        let ta = self.ambient_c;
-        let eval = |t: f64| {
-            let (f, _, p, _) = self.rhs_algebraic(&s.branch, t, duty, false);
-            (f, p, g * (t - ta))
-        };
-        let t0 = s.temperature_c;
-        let k1 = eval(t0);
-        let k2 = eval(t0 + 0.5 * h * k1.0);
-        let k3 = eval(t0 + 0.5 * h * k2.0);
-        let k4 = eval(t0 + h * k3.0);
-        c.derivative_evaluations += 4;
-        s.temperature_c = t0 + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
-        s.energy_in_j += h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
-        s.energy_convected_j += h / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
-        if self.kinetics.is_some() {
-            s.xi = s.branch.xi(&self.hysteron, s.temperature_c).v;
-        }
-    }
-
-    fn step_rk4_rate(&self, s: &mut CoilState, h: f64, duty: f64, c: &mut Counters) {
-        let g = self.conductance_w_k;
-        let ta = self.ambient_c;
-        let eval = |t: f64, xi: f64| {
-            let (f, _, p, _) = self.rhs_rate(&s.branch, t, xi, duty);
-            (f[0], f[1], p, g * (t - ta))
-        };
-        let (t0, x0) = (s.temperature_c, s.xi);
-        let k1 = eval(t0, x0);
-        let k2 = eval(t0 + 0.5 * h * k1.0, x0 + 0.5 * h * k1.1);
-        let k3 = eval(t0 + 0.5 * h * k2.0, x0 + 0.5 * h * k2.1);
-        let k4 = eval(t0 + h * k3.0, x0 + h * k3.1);
-        c.derivative_evaluations += 4;
-        s.temperature_c = t0 + h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
-        s.xi = x0 + h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
-        if s.xi.is_finite() {
-            s.xi = s.xi.clamp(0.0, 1.0);
-        }
-        s.energy_in_j += h / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
-        s.energy_convected_j += h / 6.0 * (k1.3 + 2.0 * k2.3 + 2.0 * k3.3 + k4.3);
     }
 
     /// Current (RMS over PWM) and power now, for the truth snapshot.
@@ -1019,4 +717,298 @@ fn mesh_linear(m0: f64, u0: f64, g: f64, beta: f64, h: f64) -> (f64, f64, f64) {
         }
     }
     (end, peak, at)
+}
+
+/// The ODE of a coil with algebraic kinetics (ξ a function of T on the branch): state `[T]`,
+/// quadratures `[P, h·A·(T − T_amb)]`.
+///
+/// `dT/dt = (P(ξ(T)) − h·A·(T − T_amb)) / (m·c − m·L·∂ξ/∂T)`: the latent heat acts as an
+/// extra heat capacity inside the band.
+#[derive(Debug, Clone, Copy)]
+pub struct AlgebraicOde<'a> {
+    wire: &'a WireModel,
+    branch: &'a Branch,
+    duty: f64,
+}
+
+impl AlgebraicOde<'_> {
+    /// (f, J, P, dP/dT).
+    fn eval(&self, t: f64) -> (f64, f64, f64, f64) {
+        let w = self.wire;
+        let (xi, xi_t, xi_tt) = if w.kinetics.is_some() {
+            let x = self.branch.xi(&w.hysteron, t);
+            (x.v, x.d1, x.d2)
+        } else {
+            (1.0, 0.0, 0.0)
+        };
+        let r = w.resistance(xi);
+        let (p, dp_dr) = w.power(self.duty, r);
+        let r_xi = w.resistance_martensite_ohm - w.resistance_austenite_ohm;
+        let n = p - w.conductance_w_k * (t - w.ambient_c);
+        let cap = w.heat_capacity_j_k - w.latent_j * xi_t;
+        let p_t = dp_dr * r_xi * xi_t;
+        let n_t = p_t - w.conductance_w_k;
+        let cap_t = -w.latent_j * xi_tt;
+        (n / cap, (n_t * cap - n * cap_t) / (cap * cap), p, p_t)
+    }
+}
+
+impl SmallOde<1, 2> for AlgebraicOde<'_> {
+    fn rhs(&self, y: &[f64; 1]) -> [f64; 1] {
+        [self.eval(y[0]).0]
+    }
+    fn rhs_jacobian(&self, y: &[f64; 1]) -> ([f64; 1], [[f64; 1]; 1]) {
+        let (f, j, _, _) = self.eval(y[0]);
+        ([f], [[j]])
+    }
+    fn quadrature(&self, y: &[f64; 1]) -> ([f64; 2], [[f64; 1]; 2]) {
+        let (_, _, p, p_t) = self.eval(y[0]);
+        let g = self.wire.conductance_w_k;
+        ([p, g * (y[0] - self.wire.ambient_c)], [[p_t], [g]])
+    }
+    fn lag(&self) -> Option<Lag<1>> {
+        self.wire.mesh_lag()
+    }
+    fn events(&self, y: &[f64; 1]) -> EventValues {
+        let xi = if self.wire.kinetics.is_some() {
+            self.branch.xi(&self.wire.hysteron, y[0]).v
+        } else {
+            1.0
+        };
+        self.wire.event_values(self.branch, y[0], xi, self.duty)
+    }
+}
+
+/// The ODE of a coil with rate kinetics `dξ/dt = −k·(ξ − ξ_eq(T))`: state `[T, ξ]`,
+/// quadratures `[P, h·A·(T − T_amb)]`.
+#[derive(Debug, Clone, Copy)]
+pub struct RateOde<'a> {
+    wire: &'a WireModel,
+    branch: &'a Branch,
+    duty: f64,
+}
+
+impl RateOde<'_> {
+    fn eval(&self, t: f64, xi: f64) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
+        let w = self.wire;
+        let eq = self.branch.xi(&w.hysteron, t);
+        let k = w.rate_per_s;
+        let dxi = -k * (xi - eq.v);
+        let r = w.resistance(xi.clamp(0.0, 1.0));
+        let (p, dp_dr) = w.power(self.duty, r);
+        let r_xi = w.resistance_martensite_ohm - w.resistance_austenite_ohm;
+        let p_xi = dp_dr * r_xi;
+        let c = w.heat_capacity_j_k;
+        let dt = (p - w.conductance_w_k * (t - w.ambient_c) + w.latent_j * dxi) / c;
+        let j = [
+            [
+                (-w.conductance_w_k + w.latent_j * k * eq.d1) / c,
+                (p_xi - w.latent_j * k) / c,
+            ],
+            [k * eq.d1, -k],
+        ];
+        ([dt, dxi], j, p, p_xi)
+    }
+}
+
+impl SmallOde<2, 2> for RateOde<'_> {
+    fn rhs(&self, y: &[f64; 2]) -> [f64; 2] {
+        self.eval(y[0], y[1]).0
+    }
+    fn rhs_jacobian(&self, y: &[f64; 2]) -> ([f64; 2], [[f64; 2]; 2]) {
+        let (f, j, _, _) = self.eval(y[0], y[1]);
+        (f, j)
+    }
+    fn quadrature(&self, y: &[f64; 2]) -> ([f64; 2], [[f64; 2]; 2]) {
+        let (_, _, p, p_xi) = self.eval(y[0], y[1]);
+        let g = self.wire.conductance_w_k;
+        (
+            [p, g * (y[0] - self.wire.ambient_c)],
+            [[0.0, p_xi], [g, 0.0]],
+        )
+    }
+    fn lag(&self) -> Option<Lag<2>> {
+        self.wire.mesh_lag()
+    }
+    fn events(&self, y: &[f64; 2]) -> EventValues {
+        self.wire.event_values(self.branch, y[0], y[1], self.duty)
+    }
+    fn project(&self, y: &mut [f64; 2]) {
+        y[0] = flush(y[0]);
+        // ξ stays a fraction; a value that decays towards 0 or 1 is flushed before it turns
+        // subnormal (slow arithmetic, no information)
+        let xi = y[1].clamp(0.0, 1.0);
+        y[1] = if xi < 1e-300 {
+            0.0
+        } else if 1.0 - xi < 1e-300 {
+            1.0
+        } else {
+            xi
+        };
+    }
+}
+
+impl WireModel {
+    /// Event functions of a coil on `branch`: [0] the branch reversal (the heat balance
+    /// crossing the dead band against the branch), then the band edges of the branch (kinks
+    /// of the cosine hysteron, where the step restarts).
+    fn event_values(&self, branch: &Branch, t: f64, xi: f64, duty: f64) -> EventValues {
+        let mut e = EventValues::NONE;
+        if self.kinetics.is_none() {
+            return e;
+        }
+        let n = self.heat_balance(t, xi, duty);
+        let band = self.conductance_w_k * self.dead_band_k;
+        e.push(match branch.direction {
+            Direction::Heating => n + band,
+            Direction::Cooling => n - band,
+        });
+        if self.hysteron.shape == HysteronShape::Cosine {
+            let (lo, hi) = match branch.direction {
+                Direction::Heating => (self.hysteron.a_s, self.hysteron.a_f),
+                Direction::Cooling => (self.hysteron.m_f, self.hysteron.m_s),
+            };
+            e.push(t - lo);
+            e.push(t - hi);
+        }
+        e
+    }
+
+    /// The mesh lag as a passive lag of the ODE's state: `Tₘ′ = (Tₐ + k·(T − Tₐ) − Tₘ)/τₘ`.
+    pub fn mesh_lag<const N: usize>(&self) -> Option<Lag<N>> {
+        let (k, tau) = self.mesh?;
+        let mut c = [0.0; N];
+        if let Some(first) = c.first_mut() {
+            *first = k;
+        }
+        Some(Lag {
+            beta: 1.0 / tau,
+            c,
+            e: (1.0 - k) * self.ambient_c,
+        })
+    }
+
+    /// Book-keeping after an error-controlled step from `start` whose continuous extension is
+    /// `along` (the wire temperature at a time in the step) and `mesh_along` (the mesh lag,
+    /// integrated with the step): the peaks inside the step (where the rate turns from
+    /// rising to falling, by golden section on the method's own dense output), the first
+    /// passage of each limit (bisection on it).
+    pub(crate) fn finish_dense(
+        &self,
+        s: &mut CoilState,
+        start: f64,
+        h: f64,
+        (before, rate0, rate1): (f64, f64, f64),
+        (mesh0, mesh1): (f64, f64),
+        along: &dyn Fn(f64) -> f64,
+        mesh_along: &dyn Fn(f64) -> f64,
+    ) {
+        let after = s.temperature_c;
+        let (peak, peak_at) = if rate0 > 0.0 && rate1 < 0.0 {
+            golden_max(along, h).max_with((after, h))
+        } else {
+            (after, h)
+        };
+        s.peak_temperature_c = s.peak_temperature_c.max(peak);
+        let limit = self.max_temperature_c;
+        if peak > limit || s.wire_damage.is_some_and(|d| peak > d.peak_c) {
+            let first = if before >= limit {
+                0.0
+            } else {
+                passage(along, limit, peak_at)
+            };
+            record(&mut s.wire_damage, limit, start + first, peak, start + peak_at);
+        }
+        if let Some((k, tau)) = self.mesh {
+            s.mesh_temperature_c = mesh1;
+            let target = |t: f64| self.ambient_c + k * (t - self.ambient_c);
+            let m_rate0 = (target(before) - mesh0) / tau;
+            let m_rate1 = (target(after) - mesh1) / tau;
+            let (mpeak, mpeak_at) = if m_rate0 > 0.0 && m_rate1 < 0.0 {
+                golden_max(mesh_along, h).max_with((mesh1, h))
+            } else if mesh1 >= mesh0 {
+                (mesh1, h)
+            } else {
+                (mesh0, 0.0)
+            };
+            s.peak_mesh_temperature_c = s.peak_mesh_temperature_c.max(mpeak);
+            if let Some(tg) = self.glass_transition_c
+                && (mpeak > tg || s.mesh_damage.is_some_and(|d| mpeak > d.peak_c))
+            {
+                let first = if mesh0 >= tg {
+                    0.0
+                } else {
+                    passage(mesh_along, tg, mpeak_at)
+                };
+                record(&mut s.mesh_damage, tg, start + first, mpeak, start + mpeak_at);
+            }
+        }
+        if self.kinetics.is_some() {
+            let t = s.temperature_c;
+            match s.branch.direction {
+                Direction::Heating => s.branch.extreme_c = s.branch.extreme_c.max(t),
+                Direction::Cooling => s.branch.extreme_c = s.branch.extreme_c.min(t),
+            }
+        }
+    }
+
+    /// Index of the branch-reversal event in [`SmallOde::events`].
+    pub const REVERSAL_EVENT: usize = 0;
+}
+
+trait MaxWith {
+    fn max_with(self, other: (f64, f64)) -> (f64, f64);
+}
+
+impl MaxWith for (f64, f64) {
+    fn max_with(self, other: (f64, f64)) -> (f64, f64) {
+        if other.0 > self.0 { other } else { self }
+    }
+}
+
+/// Maximum of a function that rises then falls on `[0, h]` (golden section) and where.
+fn golden_max(f: &dyn Fn(f64) -> f64, h: f64) -> (f64, f64) {
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (0.0, h);
+    let mut x1 = b - g * (b - a);
+    let mut x2 = a + g * (b - a);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..50 {
+        if f1 > f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - g * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + g * (b - a);
+            f2 = f(x2);
+        }
+        if b - a <= 1e-12 * h.max(1e-300) {
+            break;
+        }
+    }
+    let t = 0.5 * (a + b);
+    (f(t), t)
+}
+
+/// First time in `[0, until]` at which a function starting below `limit` reaches it
+/// (bisection; `until` if it does not).
+fn passage(f: &dyn Fn(f64) -> f64, limit: f64, until: f64) -> f64 {
+    if f(until) < limit {
+        return until;
+    }
+    let (mut a, mut b) = (0.0, until);
+    for _ in 0..60 {
+        let m = 0.5 * (a + b);
+        if f(m) >= limit {
+            b = m;
+        } else {
+            a = m;
+        }
+    }
+    b
 }

@@ -1,0 +1,544 @@
+//! The φ-functions of exponential integrators, `φ₀(z) = eᶻ`, `φ_{k+1}(z) = (φ_k(z) − 1/k!)/z`,
+//! for scalars and small matrices.
+//!
+//! Scalars: the Taylor series `φ_k(z) = Σⱼ zʲ/(j+k)!` for `|z| < 1`, the recurrence above
+//! otherwise (stable there: every step divides by `|z| ≥ 1`).
+//!
+//! Matrices: for 1×1 and 2×2 (the coil states of the thermal model) in closed form — a 2×2
+//! function is `f(Z) = a·I + b·Z` with `b = f[λ₁, λ₂]` (the divided difference over the
+//! eigenvalues) and `a = f(λ₂) − λ₂·b`, both real for a complex pair; a (near-)double eigenvalue
+//! uses `f′` at the mean. Larger matrices use the exponential of the augmented block matrix
+//! (nalgebra's Padé approximant with scaling and squaring), slower but general.
+
+/// Highest φ index a [`PhiTable`] holds.
+pub const PHI_MAX: usize = 5;
+
+/// A complex number (small, local: only what the φ-functions need).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct C {
+    re: f64,
+    im: f64,
+}
+
+impl C {
+    const fn real(x: f64) -> C {
+        C { re: x, im: 0.0 }
+    }
+    fn add(self, o: C) -> C {
+        C {
+            re: self.re + o.re,
+            im: self.im + o.im,
+        }
+    }
+    fn sub(self, o: C) -> C {
+        C {
+            re: self.re - o.re,
+            im: self.im - o.im,
+        }
+    }
+    fn mul(self, o: C) -> C {
+        C {
+            re: self.re * o.re - self.im * o.im,
+            im: self.re * o.im + self.im * o.re,
+        }
+    }
+    fn scale(self, s: f64) -> C {
+        C {
+            re: self.re * s,
+            im: self.im * s,
+        }
+    }
+    fn div(self, o: C) -> C {
+        let d = o.re * o.re + o.im * o.im;
+        C {
+            re: (self.re * o.re + self.im * o.im) / d,
+            im: (self.im * o.re - self.re * o.im) / d,
+        }
+    }
+    fn abs(self) -> f64 {
+        self.re.hypot(self.im)
+    }
+    fn exp(self) -> C {
+        let m = self.re.exp();
+        if self.im == 0.0 {
+            return C::real(m);
+        }
+        C {
+            re: m * self.im.cos(),
+            im: m * self.im.sin(),
+        }
+    }
+}
+
+/// 1/k! for k = 0..=26.
+const INV_FACTORIAL: [f64; 27] = {
+    let mut t = [1.0; 27];
+    let mut k = 1;
+    while k < 27 {
+        t[k] = t[k - 1] / k as f64;
+        k += 1;
+    }
+    t
+};
+
+fn inv_factorial(k: usize) -> f64 {
+    INV_FACTORIAL.get(k).copied().unwrap_or(0.0)
+}
+
+/// Terms of the series of φ₅ for `|z| < 1` (the next term is below 1e-17 of it).
+const SERIES_TERMS: usize = 15;
+
+/// φ₀(z) … φ₅(z) at a complex point: for `|z| < 1` the series of φ₅ and the recurrence
+/// `φ_k = z·φ_{k+1} + 1/k!` downwards (multiplying by a small `z`: stable); otherwise `eᶻ` and
+/// the recurrence upwards (dividing by `|z| ≥ 1`: stable).
+fn phis_c(z: C) -> [C; PHI_MAX + 1] {
+    let mut out = [C::real(0.0); PHI_MAX + 1];
+    if z.abs() < 1.0 {
+        let mut sum = C::real(0.0);
+        for j in (0..SERIES_TERMS).rev() {
+            sum = sum.mul(z).add(C::real(inv_factorial(j + PHI_MAX)));
+        }
+        out[PHI_MAX] = sum;
+        for k in (0..PHI_MAX).rev() {
+            out[k] = out[k + 1].mul(z).add(C::real(inv_factorial(k)));
+        }
+    } else {
+        out[0] = z.exp();
+        for k in 1..=PHI_MAX {
+            out[k] = out[k - 1].sub(C::real(inv_factorial(k - 1))).div(z);
+        }
+    }
+    out
+}
+
+/// φ₀′(z) … φ₅′(z) (for a double eigenvalue).
+fn dphis_c(z: C) -> [C; PHI_MAX + 1] {
+    let mut out = [C::real(0.0); PHI_MAX + 1];
+    if z.abs() < 1.0 {
+        // φ_k′(z) = Σ_{j≥1} j·z^{j−1}/(j+k)!
+        for (k, slot) in out.iter_mut().enumerate() {
+            let mut sum = C::real(0.0);
+            for j in (1..=SERIES_TERMS + 2).rev() {
+                sum = sum.mul(z).add(C::real(j as f64 * inv_factorial(j + k)));
+            }
+            *slot = sum;
+        }
+    } else {
+        let p = phis_c(z);
+        out[0] = p[0];
+        for k in 1..=PHI_MAX {
+            // z·φ_k′ + k·φ_k = φ_{k−1}
+            out[k] = p[k - 1].sub(p[k].scale(k as f64)).div(z);
+        }
+    }
+    out
+}
+
+/// φ₀(x) … φ₅(x) at a real point, real arithmetic (as [`phis_c`]).
+fn phis_real(x: f64) -> [f64; PHI_MAX + 1] {
+    let mut out = [0.0; PHI_MAX + 1];
+    if x.abs() < 1.0 {
+        let mut sum = 0.0;
+        for j in (0..SERIES_TERMS).rev() {
+            sum = sum * x + inv_factorial(j + PHI_MAX);
+        }
+        out[PHI_MAX] = sum;
+        for k in (0..PHI_MAX).rev() {
+            out[k] = out[k + 1] * x + inv_factorial(k);
+        }
+    } else {
+        out[0] = x.exp();
+        for k in 1..=PHI_MAX {
+            out[k] = (out[k - 1] - inv_factorial(k - 1)) / x;
+        }
+    }
+    out
+}
+
+/// φ₀(x) … φ₅(x) at a real point.
+///
+/// ```
+/// let p = meshworm_sim::numerics::phi::phis(0.0);
+/// assert_eq!(p[1], 1.0);
+/// assert!((p[2] - 0.5).abs() < 1e-16);
+/// let q = meshworm_sim::numerics::phi::phis(-1e6);
+/// assert!((q[1] - 1e-6).abs() < 1e-18);
+/// ```
+pub fn phis(x: f64) -> [f64; PHI_MAX + 1] {
+    phis_real(x)
+}
+
+/// `φ_k(Z)` for k = 1..=5, and `φ₁(Z/2)`, of one matrix `Z = h·J`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhiTable<const N: usize> {
+    /// `phi[k]` = φ_k(Z) (index 0 holds eᶻ).
+    pub phi: [[[f64; N]; N]; PHI_MAX + 1],
+    /// φ₁(Z/2).
+    pub phi1_half: [[f64; N]; N],
+}
+
+/// Applies a small matrix to a vector.
+pub fn apply<const N: usize>(m: &[[f64; N]; N], v: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (o, row) in out.iter_mut().zip(m) {
+        *o = row.iter().zip(v).map(|(a, b)| a * b).sum();
+    }
+    out
+}
+
+fn identity<const N: usize>() -> [[f64; N]; N] {
+    let mut m = [[0.0; N]; N];
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    m
+}
+
+/// `a·I + b·Z` for every φ index, from the eigenvalue data of a 2×2 (or 1×1) matrix.
+fn combine<const N: usize>(z: &[[f64; N]; N], a: f64, b: f64) -> [[f64; N]; N] {
+    let mut m = *z;
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = b * *v + if i == j { a } else { 0.0 };
+        }
+    }
+    m
+}
+
+/// Interpolation coefficients `(a_k, b_k)` with `φ_k(Z) = a_k·I + b_k·Z` for a 2×2 `Z` with
+/// trace `tr` and determinant `det`.
+fn coefficients_2x2(tr: f64, det: f64) -> [(f64, f64); PHI_MAX + 1] {
+    let half = 0.5 * tr;
+    let disc = half * half - det;
+    let (l1, l2) = if disc >= 0.0 {
+        let s = disc.sqrt();
+        // the larger-magnitude root first, the other from the product (no cancellation)
+        let big = if half >= 0.0 { half + s } else { half - s };
+        let small = if big != 0.0 { det / big } else { 0.0 };
+        (C::real(big), C::real(small))
+    } else {
+        let s = (-disc).sqrt();
+        (C { re: half, im: s }, C { re: half, im: -s })
+    };
+    let scale = 1.0_f64.max(l1.abs()).max(l2.abs());
+    let gap = l1.sub(l2);
+    let mut out = [(0.0, 0.0); PHI_MAX + 1];
+    if gap.abs() <= 1e-7 * scale {
+        // (near-)double eigenvalue m: f(Z) ≈ f(m)·I + f′(m)·(Z − m·I)
+        let m = C::real(half);
+        let f = phis_c(m);
+        let d = dphis_c(m);
+        for k in 0..=PHI_MAX {
+            let b = d[k].re;
+            out[k] = (f[k].re - half * b, b);
+        }
+    } else {
+        let f1 = phis_c(l1);
+        let f2 = phis_c(l2);
+        for k in 0..=PHI_MAX {
+            let b = f1[k].sub(f2[k]).div(gap);
+            let a = f2[k].sub(l2.mul(b));
+            out[k] = (a.re, b.re);
+        }
+    }
+    out
+}
+
+/// The φ-functions of `z` (any size; closed form up to 2×2).
+///
+/// ```
+/// use meshworm_sim::numerics::phi::{phi_table, phis};
+/// // a diagonal matrix acts componentwise
+/// let t = phi_table(&[[-2.0, 0.0], [0.0, -1e4]]);
+/// assert!((t.phi[1][0][0] - phis(-2.0)[1]).abs() < 1e-15);
+/// assert!((t.phi[3][1][1] - phis(-1e4)[3]).abs() < 1e-18);
+/// assert!(t.phi[2][0][1].abs() < 1e-18);
+/// ```
+pub fn phi_table<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
+    match N {
+        1 => {
+            let p = phis(z[0][0]);
+            let h = phis(0.5 * z[0][0]);
+            let mut phi = [[[0.0; N]; N]; PHI_MAX + 1];
+            for (k, m) in phi.iter_mut().enumerate() {
+                m[0][0] = p[k];
+            }
+            let mut phi1_half = [[0.0; N]; N];
+            phi1_half[0][0] = h[1];
+            PhiTable { phi, phi1_half }
+        }
+        2 => {
+            let tr = z[0][0] + z[1][1];
+            let det = z[0][0] * z[1][1] - z[0][1] * z[1][0];
+            let c = coefficients_2x2(tr, det);
+            let mut phi = [[[0.0; N]; N]; PHI_MAX + 1];
+            for (k, m) in phi.iter_mut().enumerate() {
+                *m = combine(z, c[k].0, c[k].1);
+            }
+            // Z/2: φ(Z/2) = a·I + b·(Z/2)
+            let ch = coefficients_2x2(0.5 * tr, 0.25 * det);
+            let phi1_half = combine(z, ch[1].0, 0.5 * ch[1].1);
+            PhiTable { phi, phi1_half }
+        }
+        _ => phi_table_general(z),
+    }
+}
+
+/// Any size: `exp` of the augmented matrix `[[Z, I, 0…], [0, 0, I…], …]` holds φ₁…φ₅ in its
+/// first block row.
+fn phi_table_general<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
+    let blocks = PHI_MAX + 1;
+    let build = |s: f64| {
+        let mut a = nalgebra::DMatrix::<f64>::zeros(N * blocks, N * blocks);
+        for i in 0..N {
+            for j in 0..N {
+                a[(i, j)] = s * z[i][j];
+            }
+        }
+        for b in 0..PHI_MAX {
+            for i in 0..N {
+                a[(b * N + i, (b + 1) * N + i)] = 1.0;
+            }
+        }
+        a.exp()
+    };
+    let e = build(1.0);
+    let eh = build(0.5);
+    let mut phi = [[[0.0; N]; N]; PHI_MAX + 1];
+    for (k, m) in phi.iter_mut().enumerate() {
+        for (i, row) in m.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = e[(i, k * N + j)];
+            }
+        }
+    }
+    let mut phi1_half = identity::<N>();
+    for (i, row) in phi1_half.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = eh[(i, N + j)];
+        }
+    }
+    PhiTable { phi, phi1_half }
+}
+
+/// `g_k(Z) = (φ_k(Z) − φ_k(d)·I)·(Z − d·I)⁻¹` for k = 0..=5: the lower-left block of φ_k of
+/// the block triangular `[[Z, 0], [c, d]]` is `c·g_k(Z)` (a lag driven by the state). Where
+/// `Z − d·I` is near-singular `d` is moved by 1e-7 of its size (an error of that order in the
+/// lag's coupling over that step only).
+pub fn shifted_table<const N: usize>(
+    t: &PhiTable<N>,
+    z: &[[f64; N]; N],
+    d: f64,
+) -> [[[f64; N]; N]; PHI_MAX + 1] {
+    let mut out = [[[0.0; N]; N]; PHI_MAX + 1];
+    if N == 1 {
+        let gap = z[0][0] - d;
+        if gap.abs() > 1e-7 * (1.0 + d.abs()) {
+            let pd = phis(d);
+            for (k, o) in out.iter_mut().enumerate() {
+                o[0][0] = (t.phi[k][0][0] - pd[k]) / gap;
+            }
+        } else {
+            let dd = dphis_c(C::real(0.5 * (z[0][0] + d)));
+            for (k, o) in out.iter_mut().enumerate() {
+                o[0][0] = dd[k].re;
+            }
+        }
+        return out;
+    }
+    if N == 2 {
+        // g(Z) = a·I + b·Z from g at the eigenvalues, g(λ) = φ[λ, d] (stable near λ = d)
+        let tr = z[0][0] + z[1][1];
+        let det = z[0][0] * z[1][1] - z[0][1] * z[1][0];
+        let (l1, l2) = eigenvalues_2x2(tr, det);
+        let g1 = divdiff(l1, d);
+        let g2 = divdiff(l2, d);
+        let scale = 1.0_f64.max(l1.abs()).max(l2.abs());
+        let gap = l1.sub(l2);
+        let close = gap.abs() <= 1e-7 * scale;
+        for (k, o) in out.iter_mut().enumerate() {
+            let b = if close {
+                // double eigenvalue: g′ at it by a symmetric difference of g
+                let m = C::real(0.5 * tr);
+                let e = 1e-5 * scale;
+                divdiff(m.add(C::real(e)), d)[k]
+                    .sub(divdiff(m.sub(C::real(e)), d)[k])
+                    .scale(0.5 / e)
+            } else {
+                g1[k].sub(g2[k]).div(gap)
+            };
+            let a = g2[k].sub(l2.mul(b));
+            *o = combine(z, a.re, b.re);
+        }
+        return out;
+    }
+    let mut shift = d;
+    for _ in 0..3 {
+        let mut m = *z;
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] -= shift;
+        }
+        if let Some(inv) = invert(&m) {
+            let pd = phis(shift);
+            for (k, o) in out.iter_mut().enumerate() {
+                let mut a = t.phi[k];
+                for (i, row) in a.iter_mut().enumerate() {
+                    row[i] -= pd[k];
+                }
+                *o = matmul(&a, &inv);
+            }
+            return out;
+        }
+        shift += 1e-7 * (1.0 + shift.abs());
+    }
+    out
+}
+
+/// The eigenvalues of a 2×2 with trace `tr` and determinant `det` (no cancellation).
+fn eigenvalues_2x2(tr: f64, det: f64) -> (C, C) {
+    let half = 0.5 * tr;
+    let disc = half * half - det;
+    if disc >= 0.0 {
+        let s = disc.sqrt();
+        let big = if half >= 0.0 { half + s } else { half - s };
+        let small = if big != 0.0 { det / big } else { 0.0 };
+        (C::real(big), C::real(small))
+    } else {
+        let s = (-disc).sqrt();
+        (C { re: half, im: s }, C { re: half, im: -s })
+    }
+}
+
+/// `φ_k[λ, d] = (φ_k(λ) − φ_k(d))/(λ − d)` for k = 0..=5, by its derivative at the midpoint
+/// where the two are close.
+fn divdiff(l: C, d: f64) -> [C; PHI_MAX + 1] {
+    let gap = l.sub(C::real(d));
+    let scale = 1.0_f64.max(l.abs()).max(d.abs());
+    if gap.abs() <= 1e-5 * scale {
+        let m = l.add(C::real(d)).scale(0.5);
+        return dphis_c(m);
+    }
+    let a = phis_c(l);
+    let b = phis_c(C::real(d));
+    let mut out = [C::real(0.0); PHI_MAX + 1];
+    for k in 0..=PHI_MAX {
+        out[k] = a[k].sub(b[k]).div(gap);
+    }
+    out
+}
+
+fn matmul<const N: usize>(a: &[[f64; N]; N], b: &[[f64; N]; N]) -> [[f64; N]; N] {
+    let mut out = [[0.0; N]; N];
+    for i in 0..N {
+        for j in 0..N {
+            out[i][j] = (0..N).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    out
+}
+
+/// Inverse of a small matrix if it is well conditioned.
+fn invert<const N: usize>(m: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    let norm: f64 = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+    if N == 2 {
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        if !(det.abs() > 1e-9 * norm * norm) {
+            return None;
+        }
+        let mut out = [[0.0; N]; N];
+        out[0][0] = m[1][1] / det;
+        out[0][1] = -m[0][1] / det;
+        out[1][0] = -m[1][0] / det;
+        out[1][1] = m[0][0] / det;
+        return Some(out);
+    }
+    let dm = nalgebra::DMatrix::<f64>::from_fn(N, N, |i, j| m[i][j]);
+    let lu = dm.lu();
+    if !(lu.determinant().abs() > 1e-9 * norm.powi(N as i32)) {
+        return None;
+    }
+    let inv = lu.try_inverse()?;
+    let mut out = [[0.0; N]; N];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = inv[(i, j)];
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn scalar_matches_the_definition() {
+        for &x in &[-50.0, -3.0, -1.0, -0.999, -0.3, 0.0, 0.4, 0.99, 1.0, 2.5] {
+            let p = phis(x);
+            let e = f64::exp(x);
+            assert!((p[0] - e).abs() < 1e-14 * e.max(1.0));
+            if x.abs() > 0.5 {
+                let p1 = (e - 1.0) / x;
+                let p2 = (e - 1.0 - x) / (x * x);
+                assert!((p[1] - p1).abs() < 1e-13, "{x}");
+                assert!((p[2] - p2).abs() < 1e-13, "{x}");
+            }
+            // recurrence identity across the series/recurrence switch
+            for k in 1..=PHI_MAX {
+                let lhs = x * p[k] + inv_factorial(k - 1);
+                assert!((lhs - p[k - 1]).abs() < 1e-13, "{x} {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_shifted_table_is_the_lower_left_block() {
+        // [[Z, 0], [c, d]] with Z 2×2, c = [0.3, -0.2], d = -0.4: compare with the general path
+        let z = [[-1.3, 0.4], [2.0, -7.0]];
+        let d = -0.4;
+        let c = [0.3, -0.2];
+        let t = phi_table(&z);
+        let g = shifted_table(&t, &z, d);
+        let big = [[z[0][0], z[0][1], 0.0], [z[1][0], z[1][1], 0.0], [c[0], c[1], d]];
+        let gt = phi_table_general(&big);
+        for k in 1..=4 {
+            for j in 0..2 {
+                let lower: f64 = (0..2).map(|i| c[i] * g[k][i][j]).sum();
+                assert!((lower - gt.phi[k][2][j]).abs() < 1e-9, "k={k} j={j}");
+            }
+        }
+    }
+
+    #[test]
+    fn two_by_two_matches_the_general_path() {
+        let cases = [
+            [[-1.3, 0.4], [2.0, -7.0]],
+            [[-0.2, 3.0], [-3.0, -0.1]], // complex pair
+            [[-1.0, 1e-9], [0.0, -1.0]], // double eigenvalue
+            [[-2e5, 1.0], [3e3, -5e4]],
+            [[0.3, 0.0], [0.0, 0.2]],
+        ];
+        for z in cases {
+            let t = phi_table(&z);
+            let g = phi_table_general(&z);
+            for k in 1..=PHI_MAX {
+                for i in 0..2 {
+                    for j in 0..2 {
+                        let (a, b) = (t.phi[k][i][j], g.phi[k][i][j]);
+                        assert!(
+                            (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                            "{z:?} k={k}: {a} vs {b}"
+                        );
+                    }
+                }
+            }
+            for i in 0..2 {
+                for j in 0..2 {
+                    let (a, b) = (t.phi1_half[i][j], g.phi1_half[i][j]);
+                    assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{z:?}: {a} vs {b}");
+                }
+            }
+        }
+    }
+}
