@@ -63,6 +63,11 @@ pub struct GlobalArgs {
     /// No progress bars or chatter; results only.
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Record every session of the command (frames, decoded messages, why each request was
+    /// sent, the target's identity, ground truth and camera on the emulator) into an MCAP
+    /// file (docs/recording.md).
+    #[arg(long, value_name = "FILE", global = true)]
+    pub record: Option<PathBuf>,
     /// Tests only: build emulated boards without their thermal protection, to check the
     /// damage report and the non-zero exit.
     #[arg(long, global = true, hide = true)]
@@ -94,6 +99,14 @@ pub enum Command {
     Serve(ServeArgs),
     /// Measured budgets: protocol, link, emulator speed, numerics, memory (see BENCHMARKS.md).
     Perf(crate::commands::perf::PerfArgs),
+    /// Re-issue a recording's requests to the emulator and compare (or --summary).
+    Replay(crate::commands::replay::ReplayArgs),
+    /// Fit scene parameters (dotted keys) to recordings by Levenberg–Marquardt.
+    Fit(crate::commands::fit::FitArgs),
+    /// Merge the shard result files of a sharded fit into its result.
+    Merge(crate::commands::fit::MergeArgs),
+    /// Import a camera's marker track (CSV) into a recording, aligned in time.
+    ImportTrack(crate::commands::import_track::ImportTrackArgs),
 }
 
 /// How hard a pulse drives its coil: one of the two is required (no silent full drive).
@@ -300,4 +313,8 @@ pub struct ServeArgs {
     /// Stop after this many seconds of wall time (default: until Ctrl-C).
     #[arg(long, value_name = "S", value_parser = args::positive)]
     pub for_s: Option<f64>,
+    /// Film the body with the emulated camera (15 fps) and write its marker track (CSV, board
+    /// clock; docs/recording.md) to FILE while serving.
+    #[arg(long, value_name = "FILE")]
+    pub camera: Option<PathBuf>,
 }

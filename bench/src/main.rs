@@ -15,6 +15,7 @@ mod hall;
 mod interrupt;
 mod output;
 mod perf;
+mod record;
 mod stats;
 mod target;
 mod usage;
@@ -89,10 +90,19 @@ fn main() -> ExitCode {
                     line.push_str(&note);
                 }
                 eprintln!("meshworm-bench: error: {line}");
+                // damage first; then a batch engine retries an infrastructure failure, not a
+                // failed model run
+                use experiments::shard::{
+                    EXIT_INFRASTRUCTURE, EXIT_MODEL, InfrastructureFailed, ModelRunFailed,
+                };
                 if !damage.is_empty() {
                     ExitCode::from(EXIT_DAMAGE)
                 } else if usage::is_usage(&error) {
                     ExitCode::from(EXIT_USAGE)
+                } else if error.chain().any(|c| c.is::<ModelRunFailed>()) {
+                    ExitCode::from(EXIT_MODEL)
+                } else if error.chain().any(|c| c.is::<InfrastructureFailed>()) {
+                    ExitCode::from(EXIT_INFRASTRUCTURE)
                 } else {
                     ExitCode::FAILURE
                 }

@@ -2,12 +2,15 @@
 
 pub mod accuracy;
 pub mod calibrate;
+pub mod fit;
 pub mod gait;
+pub mod import_track;
 pub mod info;
 pub mod paper;
 pub mod perf;
 pub mod ports;
 pub mod pulse;
+pub mod replay;
 pub mod serve;
 pub mod speed;
 pub mod sweep;
@@ -46,6 +49,10 @@ impl Command {
             Command::Accuracy(_) => "accuracy",
             Command::Serve(_) => "serve",
             Command::Perf(_) => "perf",
+            Command::Replay(_) => "replay",
+            Command::Fit(_) => "fit",
+            Command::Merge(_) => "fit",
+            Command::ImportTrack(_) => "import-track",
         }
     }
 }
@@ -76,18 +83,26 @@ pub fn run(cli: Cli, invocation: Invocation) -> Result<()> {
         global: cli.global,
         out,
     };
-    let result = match &cli.command {
-        Command::Ports => ports::run(&ctx),
-        Command::Info => info::run(&ctx),
-        Command::Pulse(args) => pulse::run(&ctx, args),
-        Command::Gait(args) => gait::run(&ctx, args),
-        Command::Sweep(args) => sweep::run(&ctx, args),
-        Command::Calibrate(args) => calibrate::run(&ctx, args),
-        Command::Speed(args) => speed::run(&ctx, args),
-        Command::Paper(args) => paper::run(&ctx, args),
-        Command::Accuracy(args) => accuracy::run(&ctx, args),
-        Command::Serve(args) => serve::run(&ctx, args),
-        Command::Perf(args) => perf::run(&ctx, args),
+    if let Some(path) = &ctx.global.record {
+        let command: Vec<String> = std::env::args().collect();
+        crate::record::start(path, &command)?;
+    }
+    let result = dispatch(&ctx, &cli.command);
+    // The recording is closed whatever happened, so a failed run still leaves its file.
+    let result = match crate::record::active() {
+        Some(recorder) => {
+            let closed = recorder.finish();
+            ctx.out.note(format!(
+                "recorded {} session(s) to {}",
+                recorder.sessions(),
+                recorder.path()
+            ));
+            match (result, closed) {
+                (Ok(()), Err(e)) => Err(e),
+                (result, _) => result,
+            }
+        }
+        None => result,
     };
     let (status, error) = match &result {
         Ok(()) => (Status::Ok, None),
@@ -102,4 +117,24 @@ pub fn run(cli: Cli, invocation: Invocation) -> Result<()> {
     let written = ctx.out.write_run_json(status, error.as_deref());
     result?;
     written.map(|_| ())
+}
+
+fn dispatch(ctx: &Context, command: &Command) -> Result<()> {
+    match command {
+        Command::Ports => ports::run(ctx),
+        Command::Info => info::run(ctx),
+        Command::Pulse(args) => pulse::run(ctx, args),
+        Command::Gait(args) => gait::run(ctx, args),
+        Command::Sweep(args) => sweep::run(ctx, args),
+        Command::Calibrate(args) => calibrate::run(ctx, args),
+        Command::Speed(args) => speed::run(ctx, args),
+        Command::Paper(args) => paper::run(ctx, args),
+        Command::Accuracy(args) => accuracy::run(ctx, args),
+        Command::Serve(args) => serve::run(ctx, args),
+        Command::Perf(args) => perf::run(ctx, args),
+        Command::Replay(args) => replay::run(ctx, args),
+        Command::Fit(args) => fit::run(ctx, args),
+        Command::Merge(args) => fit::merge(ctx, args),
+        Command::ImportTrack(args) => import_track::run(ctx, args),
+    }
 }

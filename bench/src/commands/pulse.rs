@@ -163,6 +163,10 @@ pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
         bail_usage!("--sample-ms must be > 0");
     }
     check_samples(spec.record_ms, spec.sample_ms, "--record-ms", "--sample-ms")?;
+    target.purpose.set(format!(
+        "pulse {} ms at duty {} on channel {}, recorded {} ms every {} ms",
+        spec.ms, spec.duty, spec.channel, spec.record_ms, spec.sample_ms
+    ));
     let rest = target
         .board
         .read_sensors(spec.channel, 1)

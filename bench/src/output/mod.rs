@@ -3,8 +3,10 @@
 
 pub mod csv;
 pub mod figures;
+pub mod fit;
 pub mod plot;
 pub mod provenance;
+pub mod replay;
 pub mod report;
 pub mod table;
 

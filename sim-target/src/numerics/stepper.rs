@@ -351,13 +351,15 @@ where
                 }
             }
             if err <= 1.0 {
+                // no growth straight after a rejection (the estimate just failed at a larger h)
+                let g = if rejections > 0 { grow(err).min(1.0) } else { grow(err) };
                 return Ok(Accepted {
                     h,
                     step: s,
                     f1,
                     j1,
                     event: None,
-                    h_next: h * grow(err),
+                    h_next: h * g,
                     rejections,
                     evaluations,
                 });

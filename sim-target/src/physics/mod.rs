@@ -98,13 +98,20 @@
 //!
 //! # Step control
 //!
-//! `advance` takes outer (mechanics + ground) steps of at most `numerics.max_step_s`, ending
-//! exactly on `until`. Where no coil can transform before `until` (thermal-only, or every
-//! coil outside its active band along the exact linear trajectory), one exact step covers the
-//! whole interval. Inside a coil, the piece up to its band edge is one exact linear step;
-//! inside the band the thermal sub-steps change T by at most `max_temperature_step_k`.
-//! Optionally (`max_fraction_step`, used by worm-100) the outer step adapts to the fastest
-//! transformation, stopping where a coil enters its band.
+//! Every coil is integrated on its own step sequence by the error-controlled default
+//! ([`coil`], [`crate::numerics`]): steps end exactly on the coil's switching instants (its
+//! gate changes, PWM edges) and on events located inside a step (hysteresis reversals, band
+//! edges), elsewhere where the controller (`numerics.rtol`, `numerics.atol`) or the step cap
+//! (`numerics.max_step_s`) ends them. The board's other calls are not step ends: a coil's
+//! accepted step may run ahead of `advance`'s `until` while its drive holds, and readings at
+//! the world's time take that step again, shortened — the method's own solution there.
+//!
+//! The mechanics and the ground are re-solved at the first instant some martensite fraction
+//! has moved by `numerics.fraction_tolerance` since the last solve, located on the coils'
+//! fractions between their step ends ([`sync`]); so the solve instants depend neither on the
+//! step cap nor on how often the board calls. A reading in between (ground truth, hall
+//! sensors) solves the mechanics afresh at the current fractions and moves a copy of the
+//! ground, leaving the world's own history untouched: what is read never changes what happens.
 
 pub mod coil;
 pub mod ground;
