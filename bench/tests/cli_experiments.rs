@@ -239,42 +239,51 @@ fn accuracy_reports_rows_and_writes_the_work_precision_plot() {
             "--scenes",
             "thermal-only,paper",
             "--methods",
-            "exponential,rk4",
+            "exprb43,rk4,diffsol-bdf",
+            "--tolerances",
+            "1e-3,1e-6",
             "--steps-ms",
-            "10,3,1,0.3",
+            "1,0.3",
             "--duration-s",
             "0.3",
             "--repeats",
             "1",
+            "--no-production",
         ],
     );
     assert!(!v["cpu"].as_str().unwrap().is_empty(), "{v}");
-    let rows = v["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 2 * 2 * 4, "2 scenes × 2 methods × 4 steps: {v}");
-    for r in rows {
-        for key in [
-            "scene",
-            "method",
-            "step_s",
-            "final_error",
-            "l2_error",
-            "linf_error",
-            "wall_time_s",
-            "steps",
-            "derivative_evaluations",
-        ] {
-            assert!(r.get(key).is_some(), "row lacks {key}: {r}");
+    assert!(v["load_start"].as_array().unwrap().len() == 3, "{v}");
+    let scenes = v["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 2, "{v}");
+    for s in scenes {
+        let rows = s["rows"].as_array().unwrap();
+        // exprb43 at 1e-3, 1e-6 and the scene's own rtol; RK4 at two steps; BDF at two rtols
+        assert_eq!(rows.len(), 3 + 2 + 2, "{s}");
+        for r in rows {
+            for key in [
+                "method",
+                "label",
+                "error",
+                "max_by_kind",
+                "final_by_kind",
+                "wall_s",
+                "steps",
+                "evaluations",
+            ] {
+                assert!(r.get(key).is_some(), "row lacks {key}: {r}");
+            }
+        }
+        assert!(s["default_within_10x"].as_bool().unwrap(), "{s}");
+        assert!(s["cross_check"][1].as_f64().unwrap() < 1e-6, "{s}");
+    }
+    // the linear thermal part is exact for the default at any tolerance
+    let thermal = &scenes[0];
+    assert_eq!(thermal["scene"], "thermal-only");
+    for r in thermal["rows"].as_array().unwrap() {
+        if r["method"] == "exprb43" {
+            assert!(r["error"].as_f64().unwrap() < 1e-9, "{r}");
         }
     }
-    // the thermal-only scene is measured against its exact solution
-    let thermal: Vec<_> = rows
-        .iter()
-        .filter(|r| r["scene"] == "thermal-only")
-        .collect();
-    assert!(
-        thermal.iter().all(|r| r["reference"] == "exact"),
-        "{thermal:?}"
-    );
     assert!(files_with(dir.path(), ".png").contains(&"work_precision.png".to_string()));
     assert!(files_with(dir.path(), ".svg").contains(&"work_precision.svg".to_string()));
     assert!(files_with(dir.path(), ".csv").contains(&"accuracy.csv".to_string()));
@@ -315,4 +324,51 @@ fn a_scene_file_overriding_the_paper_scene_runs() {
         ],
     );
     assert!(num(&v, "contraction_peak_mm") > 0.0, "{v}");
+}
+
+/// The paper's short wave through the bench with step caps from 0.1 ms to the gait's control
+/// period (its 500 ms slot) and the scene's own 1 s: speed, δ and the peak temperatures agree
+/// within 1 % — the coils' steps are error-controlled, the cap only bounds them.
+#[test]
+fn gait_figures_do_not_depend_on_the_step_cap() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |cap: &str| {
+        let scene = dir.path().join(format!("cap-{cap}.toml"));
+        std::fs::write(
+            &scene,
+            format!("base = \"paper\"\nname = \"cap-{cap}\"\n[numerics]\nmax_step_s = {cap}\n"),
+        )
+        .unwrap();
+        json(
+            dir.path(),
+            &[
+                "--sim",
+                scene.to_str().unwrap(),
+                "gait",
+                "--mode",
+                "short",
+                "--cycles",
+                "4",
+                "--settle-cycles",
+                "1",
+            ],
+        )
+    };
+    let reference = run("1.0");
+    for cap in ["0.0001", "0.01", "0.5"] {
+        let v = run(cap);
+        for key in [
+            "speed_measured_mm_s",
+            "delta_mm",
+            "peak_coil_c",
+            "peak_mesh_c",
+        ] {
+            let (a, b) = (num(&v, key), num(&reference, key));
+            println!("cap {cap} s: {key} {a} (cap 1 s: {b})");
+            assert!(
+                (a / b - 1.0).abs() < 0.01,
+                "cap {cap} s: {key} {a} against {b} at the scene's 1 s cap"
+            );
+        }
+    }
 }

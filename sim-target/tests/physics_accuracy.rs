@@ -24,13 +24,27 @@ fn paper_reference_agrees_with_rk4_and_the_default_converges() {
     rk4.max_step_s = 2e-5;
     let r = run_coils(&scene, &drive, &rk4, &|| false).unwrap();
     let e = compare(&r.trajectory, &reference);
-    println!("paper: RK4 at 20 µs against the reference: {:.2e}", e.worst());
+    println!(
+        "paper: RK4 at 20 µs against the reference: {:.2e}",
+        e.worst()
+    );
     assert!(e.worst() < 1e-6, "{e:?}");
     let mut last = f64::INFINITY;
     for rtol in [1e-3, 1e-5, 1e-7] {
-        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, rtol), &|| false).unwrap();
+        let run = run_coils(
+            &scene,
+            &drive,
+            &reference.settings_at(&scene, rtol),
+            &|| false,
+        )
+        .unwrap();
         let e = compare(&run.trajectory, &reference).worst();
-        println!("paper exprb43 rtol {rtol:e}: {e:.2e} ({} steps, {} rejected) {:?}", run.counters.steps, run.counters.rejected_steps, compare(&run.trajectory, &reference).max);
+        println!(
+            "paper exprb43 rtol {rtol:e}: {e:.2e} ({} steps, {} rejected) {:?}",
+            run.counters.steps,
+            run.counters.rejected_steps,
+            compare(&run.trajectory, &reference).max
+        );
         assert!(e < 10.0 * rtol, "rtol {rtol}: error {e}");
         assert!(e < last);
         last = e;
@@ -44,7 +58,10 @@ fn the_default_meets_its_tolerance_up_to_k_1e7_and_rk4_fails_there() {
         let drive = Drive::gait(&scene, 2.5);
         let reference = Reference::build(&scene, &drive).unwrap();
         let tol = scene.numerics.rtol;
-        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, tol), &|| false).unwrap();
+        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, tol), &|| {
+            false
+        })
+        .unwrap();
         let e = compare(&run.trajectory, &reference);
         println!(
             "k = {k:e}: default error {:.2e} at rtol {tol:e} ({} steps, {} rejected), per kind {:?}",

@@ -9,7 +9,8 @@ use meshworm_sim::scene::Scene;
 
 #[test]
 fn print_physics_real_time_factor() {
-    let adaptive = "base = \"paper\"\nname = \"paper-adaptive\"\n[numerics]\nfraction_tolerance = 0.005\n";
+    let adaptive =
+        "base = \"paper\"\nname = \"paper-adaptive\"\n[numerics]\nfraction_tolerance = 0.005\n";
     for (name, waves) in [
         ("paper", 1),
         ("paper-adaptive", 1),

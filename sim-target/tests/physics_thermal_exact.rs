@@ -77,9 +77,19 @@ fn every_tolerance_is_exact_on_the_thermal_only_case_and_rk4_is_not() {
     }
     assert!(worst < 1e-9, "reference off the closed form by {worst} K");
     for rtol in [1e-2, 1e-4, 1e-8] {
-        let run = run_coils(&scene, &drive, &reference.settings_at(&scene, rtol), &|| false).unwrap();
+        let run = run_coils(
+            &scene,
+            &drive,
+            &reference.settings_at(&scene, rtol),
+            &|| false,
+        )
+        .unwrap();
         let e = compare(&run.trajectory, &reference);
-        println!("exprb43 rtol {rtol:e}: error {:.2e}, steps {}", e.worst(), run.counters.steps);
+        println!(
+            "exprb43 rtol {rtol:e}: error {:.2e}, steps {}",
+            e.worst(),
+            run.counters.steps
+        );
         assert!(e.worst() < 1e-10, "{e:?}");
     }
     let mut fixed = reference.settings_at(&scene, 1e-4);

@@ -45,7 +45,10 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
             Some(s) if s.name.starts_with("stiff-k") => (
                 s.clone(),
                 crate::output::provenance::SceneOrigin::Builtin("stiff".into()),
-                vec![format!("phase.rate_per_s = {:e}", s.phase.as_ref().map_or(0.0, |p| p.rate_per_s))],
+                vec![format!(
+                    "phase.rate_per_s = {:e}",
+                    s.phase.as_ref().map_or(0.0, |p| p.rate_per_s)
+                )],
             ),
             _ => {
                 let loaded = load_scene(Some(name), "paper")?;
@@ -62,6 +65,12 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     }
     let mut spec = AccuracySpec::full(scenes, args.duration_s, args.repeats);
     spec.tolerances = args.tolerances.clone();
+    spec.peer_tolerances = args
+        .tolerances
+        .iter()
+        .copied()
+        .filter(|&t| (1e-9..=1e-3).contains(&t))
+        .collect();
     spec.steps_s = args.steps_ms.iter().map(|ms| ms / 1000.0).collect();
     spec.production = !args.no_production;
     spec.fixed.clear();
@@ -85,7 +94,8 @@ pub fn run(ctx: &Context, args: &AccuracyArgs) -> Result<()> {
     }
     let start = machine::Machine::now();
     let total = (spec.scenes.len()
-        * (spec.tolerances.len() + 1
+        * (spec.tolerances.len()
+            + 1
             + spec.fixed.len() * spec.steps_s.len()
             + spec.peers.len() * spec.peer_tolerances.len()
             + 1)) as u64;
@@ -110,9 +120,24 @@ fn write_outputs(
     args: &AccuracyArgs,
 ) -> Result<()> {
     let mut csv = Csv::new(&[
-        "scene", "method", "setting", "label", "error", "temperature", "fraction",
-        "mesh_or_length", "energy_or_position", "final_error", "points", "wall_s", "steps",
-        "rejected", "evaluations", "jacobians", "mechanics_solves", "failure",
+        "scene",
+        "method",
+        "setting",
+        "label",
+        "error",
+        "temperature",
+        "fraction",
+        "mesh_or_length",
+        "energy_or_position",
+        "final_error",
+        "points",
+        "wall_s",
+        "steps",
+        "rejected",
+        "evaluations",
+        "jacobians",
+        "mechanics_solves",
+        "failure",
     ]);
     for r in reports {
         for row in &r.rows {
@@ -155,8 +180,16 @@ fn write_outputs(
                     let pts = r
                         .rows
                         .iter()
-                        .filter(|row| &row.method == m && row.failure.is_none() && row.error.is_finite())
-                        .map(|row| (row.error.max(1e-16), row.wall_s.max(1e-7), row.label.clone()))
+                        .filter(|row| {
+                            &row.method == m && row.failure.is_none() && row.error.is_finite()
+                        })
+                        .map(|row| {
+                            (
+                                row.error.max(1e-16),
+                                row.wall_s.max(1e-7),
+                                row.label.clone(),
+                            )
+                        })
                         .collect();
                     (m.clone(), pts)
                 })
@@ -200,8 +233,20 @@ fn write_outputs(
             if r.default_within_10x { "within 10× the tolerance" } else { "NOT within 10× the tolerance" }
         ));
         let mut t = Table::new(&[
-            "method", "setting", "error", "T", "ξ", "mesh/length", "energy/position", "wall (ms)",
-            "steps", "rejected", "f evals", "J evals", "mech. solves", "status",
+            "method",
+            "setting",
+            "error",
+            "T",
+            "ξ",
+            "mesh/length",
+            "energy/position",
+            "wall (ms)",
+            "steps",
+            "rejected",
+            "f evals",
+            "J evals",
+            "mech. solves",
+            "status",
         ])
         .aligned(&[Align::Left, Align::Left]);
         for row in &r.rows {
@@ -213,13 +258,19 @@ fn write_outputs(
                 sci(row.max_by_kind[1]),
                 sci(row.max_by_kind[2]),
                 sci(row.max_by_kind[3]),
-                if row.wall_s.is_finite() { format!("{:.3}", row.wall_s * 1e3) } else { "—".into() },
+                if row.wall_s.is_finite() {
+                    format!("{:.3}", row.wall_s * 1e3)
+                } else {
+                    "—".into()
+                },
                 row.steps.to_string(),
                 row.rejected.to_string(),
                 row.evaluations.to_string(),
                 row.jacobians.to_string(),
                 row.mechanics_solves.to_string(),
-                row.failure.clone().map_or("ok".into(), |f| format!("FAILED: {f}")),
+                row.failure
+                    .clone()
+                    .map_or("ok".into(), |f| format!("FAILED: {f}")),
             ]);
         }
         ctx.out.say(t);

@@ -201,7 +201,14 @@ fn print_report(ctx: &Context, report: &Report) {
 
     if let Some(n) = &report.numerics {
         let mut t = Table::new(&[
-            "method", "setting", "rel. error", "time s", "steps", "rejected", "f evals", "status",
+            "method",
+            "setting",
+            "rel. error",
+            "time s",
+            "steps",
+            "rejected",
+            "f evals",
+            "status",
         ]);
         for p in &n.points {
             t.row(&[
@@ -212,11 +219,17 @@ fn print_report(ctx: &Context, report: &Report) {
                 } else {
                     "—".to_string()
                 },
-                if p.time_s.is_finite() { num(p.time_s, 5) } else { "—".into() },
+                if p.time_s.is_finite() {
+                    num(p.time_s, 5)
+                } else {
+                    "—".into()
+                },
                 p.steps.to_string(),
                 p.rejected.to_string(),
                 p.evaluations.to_string(),
-                p.failure.clone().map_or("ok".into(), |f| format!("FAILED: {f}")),
+                p.failure
+                    .clone()
+                    .map_or("ok".into(), |f| format!("FAILED: {f}")),
             ]);
         }
         ctx.out.say(format!(
@@ -287,7 +300,8 @@ fn print_report(ctx: &Context, report: &Report) {
         ),
         (
             "stiff: smallest error of the default",
-            h.accuracy_floor_default.map_or("–".into(), |e| format!("{e:.1e}")),
+            h.accuracy_floor_default
+                .map_or("–".into(), |e| format!("{e:.1e}")),
             "≤ 1e-8",
         ),
         (

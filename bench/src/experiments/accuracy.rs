@@ -236,7 +236,10 @@ pub fn run(
         let mut default_error = f64::INFINITY;
         let scene_rtol = scene.numerics.rtol;
         let mut tolerances = spec.tolerances.clone();
-        if !tolerances.iter().any(|t| (t / scene_rtol - 1.0).abs() < 1e-9) {
+        if !tolerances
+            .iter()
+            .any(|t| (t / scene_rtol - 1.0).abs() < 1e-9)
+        {
             tolerances.push(scene_rtol);
             tolerances.sort_by(|a, b| b.total_cmp(a));
         }
@@ -292,7 +295,10 @@ pub fn run(
                         m.name(),
                         Setting::Step(h),
                         label,
-                        format!("not run: {count:.1e} steps exceed the budget of {:.0e}", spec.max_fixed_steps),
+                        format!(
+                            "not run: {count:.1e} steps exceed the budget of {:.0e}",
+                            spec.max_fixed_steps
+                        ),
                     ));
                     continue;
                 }
@@ -303,7 +309,8 @@ pub fn run(
                 let row = match timed(scene, &drive, &settings, spec.repeats, cancel) {
                     Ok(r) => {
                         let e = compare(&r.trajectory, &reference);
-                        let mut row = Row::of(scene, m.name(), Setting::Step(h), label, &e, r.wall_s);
+                        let mut row =
+                            Row::of(scene, m.name(), Setting::Step(h), label, &e, r.wall_s);
                         row.steps = r.counters.steps;
                         row.evaluations = r.counters.derivative_evaluations;
                         row.jacobians = r.counters.jacobian_evaluations;
@@ -313,7 +320,9 @@ pub fn run(
                         row
                     }
                     Err(e) if cancel() => return Err(e),
-                    Err(e) => Row::failed(scene, m.name(), Setting::Step(h), label, format!("{e:#}")),
+                    Err(e) => {
+                        Row::failed(scene, m.name(), Setting::Step(h), label, format!("{e:#}"))
+                    }
                 };
                 progress(&format!("{} {} {}", scene.name, row.method, row.label));
                 rows.push(row);
@@ -348,7 +357,14 @@ pub fn run(
                 let row = match (best, failure) {
                     (Some(r), None) => {
                         let e = compare(&r.trajectory, &reference);
-                        let mut row = Row::of(scene, pm.name(), Setting::Tolerance(tol), label, &e, r.wall_s);
+                        let mut row = Row::of(
+                            scene,
+                            pm.name(),
+                            Setting::Tolerance(tol),
+                            label,
+                            &e,
+                            r.wall_s,
+                        );
                         row.steps = r.steps;
                         row.evaluations = r.evaluations;
                         row.jacobians = r.jacobian_products;
@@ -371,10 +387,18 @@ pub fn run(
             match run_peer(scene, &drive, PeerMethod::Esdirk34, 1e-10, cancel) {
                 Ok(r) => {
                     let e = compare(&r.trajectory, &reference);
-                    cross_check = Some((format!("{} at rtol 1e-10", PeerMethod::Esdirk34.name()), e.worst()));
+                    cross_check = Some((
+                        format!("{} at rtol 1e-10", PeerMethod::Esdirk34.name()),
+                        e.worst(),
+                    ));
                 }
                 Err(e) if cancel() => return Err(e),
-                Err(e) => cross_check = Some((format!("{} failed: {e:#}", PeerMethod::Esdirk34.name()), f64::INFINITY)),
+                Err(e) => {
+                    cross_check = Some((
+                        format!("{} failed: {e:#}", PeerMethod::Esdirk34.name()),
+                        f64::INFINITY,
+                    ))
+                }
             }
         }
         // production: the whole robot through World, as the board calls it (switches and
@@ -406,7 +430,12 @@ pub fn run(
 
 /// The scene's production configuration against a tight run of the same model (rtol 1e-10,
 /// mechanics tolerance 100× finer), both driven at the switches and every 10 ms.
-fn production_row(scene: &Scene, drive: &Drive, repeats: u32, cancel: &dyn Fn() -> bool) -> Result<Row> {
+fn production_row(
+    scene: &Scene,
+    drive: &Drive,
+    repeats: u32,
+    cancel: &dyn Fn() -> bool,
+) -> Result<Row> {
     let label = format!(
         "production (rtol {}, cap {} s, fraction tolerance {})",
         sci(scene.numerics.rtol),
@@ -419,7 +448,13 @@ fn production_row(scene: &Scene, drive: &Drive, repeats: u32, cancel: &dyn Fn() 
     let reference = match run_world(tight, drive, Some(0.01), cancel) {
         Ok(r) => r,
         Err(e) => {
-            return Ok(Row::failed(scene, "exprb43", Setting::Production, label, format!("reference: {e}")));
+            return Ok(Row::failed(
+                scene,
+                "exprb43",
+                Setting::Production,
+                label,
+                format!("reference: {e}"),
+            ));
         }
     };
     let mut best = None;
@@ -427,15 +462,34 @@ fn production_row(scene: &Scene, drive: &Drive, repeats: u32, cancel: &dyn Fn() 
         let w = World::new(scene, 0)?;
         match run_world(w, drive, Some(0.01), cancel) {
             Ok(r) => {
-                if best.as_ref().is_none_or(|b: &meshworm_sim::numerics::accuracy::WorldRun| r.wall_s < b.wall_s) {
+                if best
+                    .as_ref()
+                    .is_none_or(|b: &meshworm_sim::numerics::accuracy::WorldRun| {
+                        r.wall_s < b.wall_s
+                    })
+                {
                     best = Some(r);
                 }
             }
-            Err(e) => return Ok(Row::failed(scene, "exprb43", Setting::Production, label, e.to_string())),
+            Err(e) => {
+                return Ok(Row::failed(
+                    scene,
+                    "exprb43",
+                    Setting::Production,
+                    label,
+                    e.to_string(),
+                ));
+            }
         }
     }
     let Some(run) = best else {
-        return Ok(Row::failed(scene, "exprb43", Setting::Production, label, "no run".into()));
+        return Ok(Row::failed(
+            scene,
+            "exprb43",
+            Setting::Production,
+            label,
+            "no run".into(),
+        ));
     };
     let (max, fin) = compare_worlds(&run, &reference);
     let worst = max.iter().chain(&fin).fold(0.0_f64, |a, &b| a.max(b));

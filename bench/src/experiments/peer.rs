@@ -83,7 +83,12 @@ impl Coil<'_> {
 
     /// `(f, J of the wire states, P, ∂P/∂y)`.
     #[allow(clippy::type_complexity)]
-    fn wire_parts(&self, branch: &Branch, duty: f64, x: &[f64]) -> ([f64; 2], [[f64; 2]; 2], f64, [f64; 2]) {
+    fn wire_parts(
+        &self,
+        branch: &Branch,
+        duty: f64,
+        x: &[f64],
+    ) -> ([f64; 2], [[f64; 2]; 2], f64, [f64; 2]) {
         if self.rate {
             let ode: RateOde<'_> = self.wire.rate_ode(branch, duty);
             let y = [x[0], x[1]];
@@ -95,7 +100,12 @@ impl Coil<'_> {
             let y = [x[0]];
             let (f, j) = ode.rhs_jacobian(&y);
             let (q, g) = ode.quadrature(&y);
-            ([f[0], 0.0], [[j[0][0], 0.0], [0.0, 0.0]], q[0], [g[0][0], 0.0])
+            (
+                [f[0], 0.0],
+                [[j[0][0], 0.0], [0.0, 0.0]],
+                q[0],
+                [g[0][0], 0.0],
+            )
         }
     }
 }
@@ -133,9 +143,12 @@ pub fn run_peer(
     };
     let mut trajectory = Trajectory::default();
     let mut wall = 0.0;
-    let (mut steps, evaluations, jacobian_products) = (0u64, RefCell::new(0u64), RefCell::new(0u64));
+    let (mut steps, evaluations, jacobian_products) =
+        (0u64, RefCell::new(0u64), RefCell::new(0u64));
     for i in 0..drive.coils {
-        let coil = world.coil(i).ok_or_else(|| anyhow::anyhow!("no coil {i}"))?;
+        let coil = world
+            .coil(i)
+            .ok_or_else(|| anyhow::anyhow!("no coil {i}"))?;
         let ctx = RefCell::new((coil.branch, drive.initial.get(i).copied().unwrap_or(0.0)));
         let start_state = RefCell::new({
             let mut v = vec![coil.temperature_c];
@@ -156,7 +169,9 @@ pub fn run_peer(
             if c.rate {
                 y[1] = f[1];
             }
-            y[m] = c.mesh.map_or(0.0, |l| l.rate(&[x[0], if c.rate { x[1] } else { 0.0 }], x[m]));
+            y[m] = c.mesh.map_or(0.0, |l| {
+                l.rate(&[x[0], if c.rate { x[1] } else { 0.0 }], x[m])
+            });
             y[n - 1] = p;
         };
         let jac = |x: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
@@ -243,7 +258,8 @@ pub fn run_peer(
                 s.xi = if rate {
                     y[1]
                 } else {
-                    wire.fraction_and_rate(&ctx.borrow().0, &[y[0], 0.0], &[0.0, 0.0]).0
+                    wire.fraction_and_rate(&ctx.borrow().0, &[y[0], 0.0], &[0.0, 0.0])
+                        .0
                 };
                 s.branch = ctx.borrow().0;
                 wire.update_branch(&mut s, next_duty);
@@ -272,9 +288,18 @@ fn solve_interval<Eqn>(
     each: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<Vec<f64>, diffsol::DiffsolError>
 where
-    Eqn: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::NalgebraVec<f64>, M = NalgebraMat<f64>, C = diffsol::NalgebraContext>,
+    Eqn: diffsol::OdeEquationsImplicit<
+            T = f64,
+            V = diffsol::NalgebraVec<f64>,
+            M = NalgebraMat<f64>,
+            C = diffsol::NalgebraContext,
+        >,
 {
-    fn drive<'a, Eqn, S>(mut s: S, t1: f64, each: &mut dyn FnMut(f64, &[f64])) -> Result<Vec<f64>, diffsol::DiffsolError>
+    fn drive<'a, Eqn, S>(
+        mut s: S,
+        t1: f64,
+        each: &mut dyn FnMut(f64, &[f64]),
+    ) -> Result<Vec<f64>, diffsol::DiffsolError>
     where
         Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
         S: OdeSolverMethod<'a, Eqn>,

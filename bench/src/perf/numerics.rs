@@ -129,7 +129,12 @@ pub fn measure(quick: bool) -> Result<Numerics> {
     let rk4 = time_at(&curve(&points, Method::Rk4.name()), TARGET_ERROR);
     let peer_times_s: Vec<(String, Option<f64>)> = PeerMethod::ALL
         .iter()
-        .map(|m| (m.name().to_string(), time_at(&curve(&points, m.name()), TARGET_ERROR)))
+        .map(|m| {
+            (
+                m.name().to_string(),
+                time_at(&curve(&points, m.name()), TARGET_ERROR),
+            )
+        })
         .collect();
     let best = peer_times_s
         .iter()

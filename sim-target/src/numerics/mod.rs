@@ -27,6 +27,41 @@
 //! The comparison methods are fixed-step: exponential Rosenbrock–Euler ([`Method::ExpEuler`],
 //! the former default, with optional temperature-limited sub-steps) and classical RK4
 //! ([`Method::Rk4`]), on the same derivative function.
+//!
+//! # The interface to the thermal model (what a new wire model supplies)
+//!
+//! The integrators see a coil only through [`ode::SmallOde<N, Q>`], implemented today by
+//! [`crate::physics::thermal::AlgebraicOde`] (`N = 1`, state `[T]`) and
+//! [`crate::physics::thermal::RateOde`] (`N = 2`, state `[T, ξ]`), built per step by
+//! `WireModel::algebraic_ode` / `WireModel::rate_ode` from the coil's discrete state (the
+//! hysteresis branch and its reversal point) and the instantaneous gate duty, both **held
+//! constant over a step**. A replacement model (a different hysteron, heat-flow terms,
+//! more states up to the `[f64; 2]` the coil stores) plugs in by implementing the same trait:
+//!
+//! * `rhs(y)` — the right-hand side `f(y)` in SI units (K/s, 1/s), smooth between events; no
+//!   branch decisions, no clamping of a genuine model violation (return a non-finite value
+//!   and the step is rejected, then reported).
+//! * `rhs_jacobian(y)` — `f(y)` and the exact `J = ∂f/∂y`. **`J` is the linear part the
+//!   method integrates exactly**: exprb43 splits `f(y) = f(y₀) + J·(y − y₀) + r(y)` at each step
+//!   start and integrates the linear part with `φ_k(h·J)` (closed form for 1×1 and 2×2,
+//!   [`phi`]). If `f` is linear with this `J` (the wire outside its transformation band at a
+//!   constant drive: `m·c·T′ = P − h·A·(T − T_amb)`), the step is exact for any `h`; stiff
+//!   modes (rate kinetics, `−k`) must appear in `J`, or the method loses its stability for them.
+//!   A wrong `J` is not a crash: it only costs steps (the embedded estimate sees it).
+//! * `quadrature(y)` — integrands `[P, h·A·(T − T_amb)]` (W) and their gradients; the step
+//!   integrates them along its own solution, which is how the energy balance
+//!   `∫P dt = m·c·ΔT + ∫h·A·(T − T_amb) dt + latent` is kept to the tolerance.
+//! * `lag()` — an optional passive linear lag driven by the state (the mesh temperature
+//!   `Tₘ′ = β·(c·y + e − Tₘ)`), advanced exactly along the step; it does not feed back.
+//! * `events(y)` — event functions whose sign changes the stepper locates inside a step
+//!   ([`stepper`]); by convention index 0 is the hysteresis **reversal** (the model's discrete
+//!   branch is changed there, in `physics::coil`, never inside `rhs`), further ones are kinks
+//!   of `f` (band edges) where the step merely restarts.
+//! * `project(y)` — puts an accepted state back into the model's domain (ξ into `[0, 1]`,
+//!   subnormals flushed); not a place to hide a model error.
+//!
+//! Tolerances are per unit (`numerics.atol.temperature_k`, `numerics.atol.fraction`) and
+//! relative (`numerics.rtol`), in the weighted max norm of [`ode::Tolerance`].
 
 pub mod accuracy;
 pub mod exprb;
@@ -92,4 +127,3 @@ pub struct Counters {
     /// Mechanics solves.
     pub mechanics_solves: u64,
 }
-

@@ -500,7 +500,11 @@ mod tests {
         let c = [0.3, -0.2];
         let t = phi_table(&z);
         let g = shifted_table(&t, &z, d);
-        let big = [[z[0][0], z[0][1], 0.0], [z[1][0], z[1][1], 0.0], [c[0], c[1], d]];
+        let big = [
+            [z[0][0], z[0][1], 0.0],
+            [z[1][0], z[1][1], 0.0],
+            [c[0], c[1], d],
+        ];
         let gt = phi_table_general(&big);
         for k in 1..=4 {
             for j in 0..2 {

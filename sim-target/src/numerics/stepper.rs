@@ -275,8 +275,7 @@ pub fn adaptive_step<O, const N: usize, const Q: usize>(
 where
     O: SmallOde<N, Q> + ?Sized,
 {
-    if !(y0.iter().chain(f0).all(|v| v.is_finite()) && j0.iter().flatten().all(|v| v.is_finite()))
-    {
+    if !(y0.iter().chain(f0).all(|v| v.is_finite()) && j0.iter().flatten().all(|v| v.is_finite())) {
         return Err(StepFailure::NonFinite);
     }
     let mut h = h_try.min(h_max);
@@ -337,7 +336,11 @@ where
                 {
                     let (fe, je) = ode.rhs_jacobian(&se.y);
                     evaluations += 1;
-                    let h_next = if err <= 1.0 { h * grow(err) } else { he * grow(ee) };
+                    let h_next = if err <= 1.0 {
+                        h * grow(err)
+                    } else {
+                        he * grow(ee)
+                    };
                     return Ok(Accepted {
                         h: he,
                         step: se,
@@ -352,7 +355,11 @@ where
             }
             if err <= 1.0 {
                 // no growth straight after a rejection (the estimate just failed at a larger h)
-                let g = if rejections > 0 { grow(err).min(1.0) } else { grow(err) };
+                let g = if rejections > 0 {
+                    grow(err).min(1.0)
+                } else {
+                    grow(err)
+                };
                 return Ok(Accepted {
                     h,
                     step: s,
@@ -408,14 +415,17 @@ mod tests {
         };
         let y0 = [0.0];
         let (f0, j0) = Kink.rhs_jacobian(&y0);
-        let a: Accepted<1, 0> = adaptive_step(&Kink, &y0, &f0, &j0, 10.0, 10.0, &tol, None, None).unwrap();
+        let a: Accepted<1, 0> =
+            adaptive_step(&Kink, &y0, &f0, &j0, 10.0, 10.0, &tol, None, None).unwrap();
         // linear problem: the step is exact, the error zero, the event at t = ln 2
         assert_eq!(a.event, Some(0));
         assert!((a.h - 2f64.ln()).abs() < 1e-9, "{}", a.h);
         assert!((a.step.y[0] - 0.5).abs() < 1e-9);
         // the next step from the event does not stop on it again
-        let b: Accepted<1, 0> =
-            adaptive_step(&Kink, &a.step.y, &a.f1, &a.j1, 1.0, 1.0, &tol, a.event, None).unwrap();
+        let b: Accepted<1, 0> = adaptive_step(
+            &Kink, &a.step.y, &a.f1, &a.j1, 1.0, 1.0, &tol, a.event, None,
+        )
+        .unwrap();
         assert_eq!(b.event, None);
         assert_eq!(b.h, 1.0);
     }

@@ -132,7 +132,14 @@ impl DenseStep {
             1.0
         };
         if self.n == 2 {
-            dense(&self.y0, &self.f0, &self.jac, self.h, &self.remainders, theta)
+            dense(
+                &self.y0,
+                &self.f0,
+                &self.jac,
+                self.h,
+                &self.remainders,
+                theta,
+            )
         } else {
             let y = dense(
                 &[self.y0[0]],
@@ -300,7 +307,12 @@ fn shortened<const N: usize, O: SmallOde<N, 2>>(
 }
 
 /// One fixed step of the comparison methods.
-fn fixed<const N: usize, O: SmallOde<N, 2>>(ode: &O, y: &[f64; 2], h: f64, m: Method) -> Step<N, 2> {
+fn fixed<const N: usize, O: SmallOde<N, 2>>(
+    ode: &O,
+    y: &[f64; 2],
+    h: f64,
+    m: Method,
+) -> Step<N, 2> {
     let yn = to_n::<N>(y);
     match m {
         Method::Rk4 => rk4(ode, &yn, h),
@@ -311,15 +323,25 @@ fn fixed<const N: usize, O: SmallOde<N, 2>>(ode: &O, y: &[f64; 2], h: f64, m: Me
 impl WireModel {
     /// dTₘ/dt of a coil now.
     fn mesh_rate(&self, s: &CoilState) -> f64 {
-        self.mesh_lag::<2>()
-            .map_or(0.0, |l| l.rate(&[s.temperature_c, s.xi], s.mesh_temperature_c))
+        self.mesh_lag::<2>().map_or(0.0, |l| {
+            l.rate(&[s.temperature_c, s.xi], s.mesh_temperature_c)
+        })
     }
 
     /// The mesh lag at `tau` into a dense step.
     fn dense_mesh(&self, d: &DenseStep, lag: &crate::numerics::ode::Lag<2>, tau: f64) -> f64 {
         let theta = if d.h > 0.0 { tau / d.h } else { 1.0 };
         if d.n == 2 {
-            dense_lag(lag, d.mesh0, &d.y0, &d.f0, &d.jac, d.h, &d.remainders, theta)
+            dense_lag(
+                lag,
+                d.mesh0,
+                &d.y0,
+                &d.f0,
+                &d.jac,
+                d.h,
+                &d.remainders,
+                theta,
+            )
         } else {
             let l1 = crate::numerics::ode::Lag {
                 beta: lag.beta,
@@ -443,7 +465,13 @@ impl WireModel {
 
     /// Commits a pending step: state, energies, peaks, mesh lag, events; returns whether the
     /// hysteresis branch reversed at its end.
-    fn commit_state(&self, s: &mut CoilState, p: &Pending, inst: f64, counters: &mut Counters) -> bool {
+    fn commit_state(
+        &self,
+        s: &mut CoilState,
+        p: &Pending,
+        inst: f64,
+        counters: &mut Counters,
+    ) -> bool {
         let start = s.track.time;
         let before = s.temperature_c;
         let xi_before = s.xi;

@@ -657,11 +657,25 @@ impl World {
         for (i, (coil, knots)) in self.coils.iter_mut().zip(&mut self.knots).enumerate() {
             let fail = |e: CoilError| PhysicsError::from_coil_error(e, i);
             if gates[i] != coil.duty {
-                wire.switch(coil, t0, gates[i], &self.settings, &mut self.counters, knots)
-                    .map_err(fail)?;
-            }
-            wire.cover(coil, until, exact, &self.settings, &mut self.counters, knots)
+                wire.switch(
+                    coil,
+                    t0,
+                    gates[i],
+                    &self.settings,
+                    &mut self.counters,
+                    knots,
+                )
                 .map_err(fail)?;
+            }
+            wire.cover(
+                coil,
+                until,
+                exact,
+                &self.settings,
+                &mut self.counters,
+                knots,
+            )
+            .map_err(fail)?;
             if coil.temperature_c < self.ambient_c - 1e3 {
                 return Err(PhysicsError::NonFinite {
                     time_s: coil.track.time,
@@ -740,7 +754,8 @@ impl World {
             }
         }
         std::cell::Ref::map(self.view.borrow(), |v| {
-            v.as_ref().unwrap_or_else(|| unreachable!("the view was just built"))
+            v.as_ref()
+                .unwrap_or_else(|| unreachable!("the view was just built"))
         })
     }
 

@@ -917,7 +917,13 @@ impl WireModel {
             } else {
                 passage(along, limit, peak_at)
             };
-            record(&mut s.wire_damage, limit, start + first, peak, start + peak_at);
+            record(
+                &mut s.wire_damage,
+                limit,
+                start + first,
+                peak,
+                start + peak_at,
+            );
         }
         if let Some((k, tau)) = self.mesh {
             s.mesh_temperature_c = mesh1;
@@ -940,7 +946,13 @@ impl WireModel {
                 } else {
                     passage(mesh_along, tg, mpeak_at)
                 };
-                record(&mut s.mesh_damage, tg, start + first, mpeak, start + mpeak_at);
+                record(
+                    &mut s.mesh_damage,
+                    tg,
+                    start + first,
+                    mpeak,
+                    start + mpeak_at,
+                );
             }
         }
         if self.kinetics.is_some() {

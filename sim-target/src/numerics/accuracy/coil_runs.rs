@@ -81,14 +81,8 @@ pub fn run_coils(
             &mut knots,
         )
         .map_err(fail)?;
-        wire.land(
-            coil,
-            drive.duration_s,
-            settings,
-            &mut counters,
-            &mut knots,
-        )
-        .map_err(fail)?;
+        wire.land(coil, drive.duration_s, settings, &mut counters, &mut knots)
+            .map_err(fail)?;
         trajectory.coils.push(knots);
     }
     let wall_s = start.elapsed().as_secs_f64();

@@ -246,12 +246,18 @@ fn interpolate(a: &Knot, b: &Knot, t: f64) -> Knot {
         -2.0 * s3 + 3.0 * s2,
         s3 - s2,
     );
-    let herm = |y0: f64, d0: f64, y1: f64, d1: f64| h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1;
+    let herm =
+        |y0: f64, d0: f64, y1: f64, d1: f64| h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1;
     Knot {
         t,
         xi: herm(a.xi, a.rate, b.xi, b.rate),
         rate: a.rate + s * (b.rate - a.rate),
-        temperature_c: herm(a.temperature_c, a.temperature_rate, b.temperature_c, b.temperature_rate),
+        temperature_c: herm(
+            a.temperature_c,
+            a.temperature_rate,
+            b.temperature_c,
+            b.temperature_rate,
+        ),
         temperature_rate: a.temperature_rate + s * (b.temperature_rate - a.temperature_rate),
         // the mesh lag (τ of seconds) is smooth: Hermite; the energy: linear
         mesh_c: herm(a.mesh_c, a.mesh_rate, b.mesh_c, b.mesh_rate),
@@ -298,10 +304,9 @@ pub struct Errors {
 impl Errors {
     /// The headline error: the largest over kinds and points.
     pub fn worst(&self) -> f64 {
-        self.max
-            .iter()
-            .chain(&self.final_state)
-            .fold(0.0, |a, &b| if b.is_nan() { f64::INFINITY } else { a.max(b) })
+        self.max.iter().chain(&self.final_state).fold(0.0, |a, &b| {
+            if b.is_nan() { f64::INFINITY } else { a.max(b) }
+        })
     }
 
     /// All errors infinite (a failed run).

@@ -41,7 +41,11 @@ fn sample(world: &World) -> WorldSample {
     WorldSample {
         t: truth.time_s,
         temperature_c: truth.segments.iter().map(|s| s.temperature_c).collect(),
-        fraction: truth.segments.iter().map(|s| s.martensite_fraction).collect(),
+        fraction: truth
+            .segments
+            .iter()
+            .map(|s| s.martensite_fraction)
+            .collect(),
         length_m: truth.segments.iter().map(|s| s.length_m).collect(),
         position_m: truth.body_position_m,
     }
