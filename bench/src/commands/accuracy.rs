@@ -168,10 +168,21 @@ fn write_outputs(
     let diagram: Vec<_> = reports
         .iter()
         .map(|r| {
+            // the production row is its own series: it is not a point of the default's sweep
+            let series = |row: &crate::experiments::accuracy::Row| {
+                if matches!(
+                    row.setting,
+                    crate::experiments::accuracy::Setting::Production
+                ) {
+                    format!("{} production", row.method)
+                } else {
+                    row.method.clone()
+                }
+            };
             let mut methods: Vec<String> = Vec::new();
             for row in &r.rows {
-                if !methods.contains(&row.method) {
-                    methods.push(row.method.clone());
+                if !methods.contains(&series(row)) {
+                    methods.push(series(row));
                 }
             }
             let per = methods
@@ -181,7 +192,7 @@ fn write_outputs(
                         .rows
                         .iter()
                         .filter(|row| {
-                            &row.method == m && row.failure.is_none() && row.error.is_finite()
+                            &series(row) == m && row.failure.is_none() && row.error.is_finite()
                         })
                         .map(|row| {
                             (

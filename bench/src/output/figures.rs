@@ -15,6 +15,21 @@ fn level_color(level: usize) -> (u8, u8, u8) {
     BASES[level % BASES.len()]
 }
 
+/// Colour of the `i`-th method of a work-precision panel (seven distinct ones: the report's
+/// six methods and the production row).
+fn method_color(i: usize) -> (u8, u8, u8) {
+    const METHODS: [(u8, u8, u8); 7] = [
+        (31, 90, 180),
+        (214, 39, 40),
+        (44, 140, 44),
+        (148, 103, 189),
+        (255, 127, 14),
+        (23, 190, 207),
+        (90, 90, 90),
+    ];
+    METHODS[i % METHODS.len()]
+}
+
 /// Colour of the hall-sensor estimate beside the ground truth.
 const SENSOR: (u8, u8, u8) = (255, 150, 30);
 /// Colour of reference lines (targets, optimum).
@@ -266,7 +281,7 @@ pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
             let labels = pts.iter().map(|p| p.2.clone()).collect();
             chart = chart.with(
                 Series::marked(method.clone(), pts.iter().map(|p| (p.0, p.1)).collect())
-                    .colored(level_color(i))
+                    .colored(method_color(i))
                     .labelled(labels),
             );
         }

@@ -442,7 +442,8 @@ fn invert<const N: usize>(m: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
     let norm: f64 = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
     if N == 2 {
         let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-        if !(det.abs() > 1e-9 * norm * norm) {
+        // a NaN determinant is not invertible either
+        if det.is_nan() || det.abs() <= 1e-9 * norm * norm {
             return None;
         }
         let mut out = [[0.0; N]; N];
@@ -454,7 +455,8 @@ fn invert<const N: usize>(m: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
     }
     let dm = nalgebra::DMatrix::<f64>::from_fn(N, N, |i, j| m[i][j]);
     let lu = dm.lu();
-    if !(lu.determinant().abs() > 1e-9 * norm.powi(N as i32)) {
+    let det = lu.determinant();
+    if det.is_nan() || det.abs() <= 1e-9 * norm.powi(N as i32) {
         return None;
     }
     let inv = lu.try_inverse()?;
@@ -493,6 +495,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // k, j index two tables of different shapes
     fn the_shifted_table_is_the_lower_left_block() {
         // [[Z, 0], [c, d]] with Z 2×2, c = [0.3, -0.2], d = -0.4: compare with the general path
         let z = [[-1.3, 0.4], [2.0, -7.0]];

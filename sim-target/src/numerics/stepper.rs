@@ -289,7 +289,7 @@ where
         }
     };
     loop {
-        if !(h >= MIN_STEP_S.min(h_max)) || rejections > MAX_REJECTIONS {
+        if h.is_nan() || h < MIN_STEP_S.min(h_max) || rejections > MAX_REJECTIONS {
             return Err(StepFailure::Underflow {
                 step_s: h,
                 rejections,

@@ -893,6 +893,7 @@ impl WireModel {
     /// integrated with the step): the peaks inside the step (where the rate turns from
     /// rising to falling, by golden section on the method's own dense output), the first
     /// passage of each limit (bisection on it).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn finish_dense(
         &self,
         s: &mut CoilState,
