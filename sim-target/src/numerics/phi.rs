@@ -251,7 +251,8 @@ fn coefficients_2x2(tr: f64, det: f64) -> [(f64, f64); PHI_MAX + 1] {
 /// // a diagonal matrix acts componentwise
 /// let t = phi_table(&[[-2.0, 0.0], [0.0, -1e4]]);
 /// assert!((t.phi[1][0][0] - phis(-2.0)[1]).abs() < 1e-15);
-/// assert!((t.phi[3][1][1] - phis(-1e4)[3]).abs() < 1e-18);
+/// // φ₃(−1e4) ≈ 5e-5 comes out of a cancellation of terms ≈ 0.1: rounding ≈ 1e-17
+/// assert!((t.phi[3][1][1] - phis(-1e4)[3]).abs() < 1e-15);
 /// assert!(t.phi[2][0][1].abs() < 1e-18);
 /// ```
 pub fn phi_table<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
