@@ -11,6 +11,7 @@ use meshworm_protocol::{
 };
 
 use crate::config::{Config, clamp};
+use crate::duplicates::{DuplicateFilter, Outcome};
 use crate::gait;
 use crate::hal::{HallAdc, gate_duty};
 use crate::heat::{HEAT_ONE_MS, HeatLaw, heat_after, ms_until_budget};
@@ -20,9 +21,6 @@ use crate::tx::TxQueue;
 
 /// `SafetyTrip::channel` value meaning "every channel".
 pub const ALL_CHANNELS: u8 = u8::MAX;
-
-/// Entries of the duplicate filter.
-pub const DUPLICATE_FILTER_LEN: usize = 4;
 
 /// Off-time after which a channel's heat account is exactly zero and its cool-down long over
 /// (the account is then reset so the wrapping clock can never alias it).
@@ -325,60 +323,6 @@ impl Refuse {
     }
 }
 
-/// How a request was answered, kept by the duplicate filter.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Outcome {
-    Ack,
-    Refused(Refuse),
-    /// A read-only reply (or the limits in force): regenerated from the current state.
-    Fresh,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct FilterEntry {
-    seq: Seq,
-    crc: u16,
-    outcome: Outcome,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct DuplicateFilter {
-    entries: [Option<FilterEntry>; DUPLICATE_FILTER_LEN],
-    next: u8,
-}
-
-impl DuplicateFilter {
-    const fn new() -> Self {
-        DuplicateFilter {
-            entries: [None; DUPLICATE_FILTER_LEN],
-            next: 0,
-        }
-    }
-
-    fn find(&self, seq: Seq, crc: u16) -> Option<Outcome> {
-        self.entries
-            .iter()
-            .flatten()
-            .find(|e| e.seq == seq && e.crc == crc)
-            .map(|e| e.outcome)
-    }
-
-    fn record(&mut self, seq: Seq, crc: u16, outcome: Outcome) {
-        // a new request under a known seq replaces the old entry
-        let index = self
-            .entries
-            .iter()
-            .position(|e| e.is_some_and(|e| e.seq == seq))
-            .unwrap_or(usize::from(self.next) % DUPLICATE_FILTER_LEN);
-        if let Some(slot) = self.entries.get_mut(index) {
-            *slot = Some(FilterEntry { seq, crc, outcome });
-        }
-        if index == usize::from(self.next) % DUPLICATE_FILTER_LEN {
-            self.next = u8::try_from((index + 1) % DUPLICATE_FILTER_LEN).unwrap_or(0);
-        }
-    }
-}
-
 /// Everything the firmware keeps, apart from the HAL objects.
 #[derive(Debug, Clone)]
 struct State<const N: usize> {
@@ -581,9 +525,9 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     /// #     fn set_low(&mut self) -> Result<(), Self::Error> { Ok(()) }
     /// #     fn set_high(&mut self) -> Result<(), Self::Error> { Ok(()) }
     /// # }
-    /// // 664 bytes on a 64-bit host (less on AVR): fits the ATmega88PA's 1 KiB SRAM with room
+    /// // 696 bytes on a 64-bit host (less on AVR): fits the ATmega88PA's 1 KiB SRAM with room
     /// // for the stack
-    /// assert!(Firmware::<OnOff<Pin>, NoAdc, 8>::state_size() <= 664);
+    /// assert!(Firmware::<OnOff<Pin>, NoAdc, 8>::state_size() <= 696);
     /// ```
     #[must_use]
     pub const fn state_size() -> usize {
@@ -1423,27 +1367,26 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
 
         let reply = if let Some(outcome) = s.filter.find(seq, crc).filter(|_| s.session) {
             s.counters.duplicates = s.counters.duplicates.wrapping_add(1);
-            match outcome {
-                Outcome::Ack => Uplink::Ack,
-                Outcome::Refused(refuse) => refuse.uplink(),
-                Outcome::Fresh => self
+            match outcome.reply() {
+                Some(reply) => reply,
+                None => self
                     .fresh_reply(&request, now)
                     .unwrap_or(Uplink::Nack(ErrorCode::HardwareFault)),
             }
         } else {
-            let (reply, outcome) = match self.execute(&request, now) {
-                Ok(Some(reply)) => (reply, Outcome::Fresh),
-                Ok(None) => (Uplink::Ack, Outcome::Ack),
-                Err(refuse) => (refuse.uplink(), Outcome::Refused(refuse)),
+            let reply = match self.execute(&request, now) {
+                Ok(Some(reply)) => reply,
+                Ok(None) => Uplink::Ack,
+                Err(refuse) => refuse.uplink(),
             };
+            let outcome = Outcome::of(&reply);
             let c = &mut self.state.counters;
-            let no_session =
-                matches!(outcome, Outcome::Refused(r) if r.code == ErrorCode::NoSession);
-            if let Outcome::Refused(_) = outcome {
+            if outcome.is_refusal() {
                 c.nacks = c.nacks.wrapping_add(1);
             } else {
                 c.executed = c.executed.wrapping_add(1);
             }
+            let no_session = outcome == Outcome::Nack(ErrorCode::NoSession);
             if self.state.session && !no_session {
                 self.state.filter.record(seq, crc, outcome);
             }
@@ -1721,30 +1664,8 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         if usize::from(gait.segments) > self.channel_count() {
             return Err(ErrorCode::UnknownChannel.into());
         }
-        let limits = self.state.limits;
         self.duty_ok(gait.duty)?;
-        if gait.pulse_ms > limits.max_on_ms {
-            return Err(self.max_on_refusal());
-        }
-        let per_slot = u16::from(gait.waves) * u16::from(gait.wave_length);
-        if per_slot > u16::from(limits.max_channels_on) {
-            return Err(Refuse::limit(
-                ErrorCode::ChannelBudget,
-                LimitKind::MaxChannelsOn,
-                i32::from(limits.max_channels_on),
-                u32::from(limits.max_channels_on),
-            ));
-        }
-        let gap = min_pulse_gap_ms(gait);
-        if gap < u32::from(gait.pulse_ms) + u32::from(limits.min_cooldown_ms) {
-            // `allowed`: the off-time the gait's own schedule leaves a segment
-            return Err(Refuse::limit(
-                ErrorCode::CoolingDown,
-                LimitKind::MinCooldown,
-                i32::from(limits.min_cooldown_ms),
-                gap.saturating_sub(u32::from(gait.pulse_ms)),
-            ));
-        }
+        gait_within(gait, &self.state.limits)?;
         if self.state.gait.is_some() {
             return Err(ErrorCode::Busy.into());
         }
@@ -1767,7 +1688,13 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
                 cap,
             ));
         }
-        if limits.watchdog_ms == 0 {
+        // a limit that admits nothing is not a limit (stopping is EmergencyStop's job)
+        if limits.max_on_ms == 0
+            || limits.heat_budget_ms == 0
+            || limits.max_channels_on == 0
+            || limits.watchdog_ms == 0
+            || limits.max_duty.permille() == 0
+        {
             return Err(ErrorCode::InvalidArgument.into());
         }
         // never switch running channels off behind the host's back for these two: refuse
@@ -1780,6 +1707,12 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
             .unwrap_or(0);
         if self.channels_on() > usize::from(limits.max_channels_on)
             || running_duty > limits.max_duty.permille()
+        {
+            return Err(ErrorCode::Busy.into());
+        }
+        // nor change the schedule of the running gait: it must still pass what StartGait checks
+        if let Some(run) = self.state.gait
+            && gait_within(&run.gait, limits).is_err()
         {
             return Err(ErrorCode::Busy.into());
         }
@@ -1800,6 +1733,48 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         let _ = now;
         Ok(Uplink::Limits(self.state.limits))
     }
+}
+
+/// Whether `gait` (shape already checked) fits `limits`: duty, pulse width, contracted
+/// segments per slot, and its own schedule against the cool-down. The refusal names the limit.
+fn gait_within(gait: &Gait, limits: &Limits) -> Result<(), Refuse> {
+    let max_duty = limits.max_duty.permille();
+    if gait.duty.permille() > max_duty {
+        return Err(Refuse::limit(
+            ErrorCode::LimitExceeded,
+            LimitKind::MaxDuty,
+            i32::from(max_duty),
+            u32::from(max_duty),
+        ));
+    }
+    if gait.pulse_ms > limits.max_on_ms {
+        return Err(Refuse::limit(
+            ErrorCode::LimitExceeded,
+            LimitKind::MaxOnTime,
+            i32::from(limits.max_on_ms),
+            u32::from(limits.max_on_ms),
+        ));
+    }
+    let per_slot = u16::from(gait.waves) * u16::from(gait.wave_length);
+    if per_slot > u16::from(limits.max_channels_on) {
+        return Err(Refuse::limit(
+            ErrorCode::ChannelBudget,
+            LimitKind::MaxChannelsOn,
+            i32::from(limits.max_channels_on),
+            u32::from(limits.max_channels_on),
+        ));
+    }
+    let gap = min_pulse_gap_ms(gait);
+    if gap < u32::from(gait.pulse_ms) + u32::from(limits.min_cooldown_ms) {
+        // `allowed`: the off-time the gait's own schedule leaves a segment
+        return Err(Refuse::limit(
+            ErrorCode::CoolingDown,
+            LimitKind::MinCooldown,
+            i32::from(limits.min_cooldown_ms),
+            gap.saturating_sub(u32::from(gait.pulse_ms)),
+        ));
+    }
+    Ok(())
 }
 
 /// The first field of `limits` above its cap in `caps` (an invalid duty counts as above),

@@ -26,7 +26,7 @@
 //!
 //! A 1 ms timer interrupt counts [`Millis`]; the main loop feeds received bytes, polls, and
 //! sends. Everything is fixed-size: the firmware's own state is
-//! [`Firmware::state_size`] bytes (≤ 664 for 8 channels on a 64-bit host, buffers included,
+//! [`Firmware::state_size`] bytes (≤ 696 for 8 channels on a 64-bit host, buffers included,
 //! of the ATmega88PA's 1 KiB SRAM; less on AVR, where `usize` is 2 bytes).
 //!
 //! ```
@@ -125,17 +125,24 @@
 //!   `Hello` starts a clean session: every channel off, gait and telemetry stopped, limits
 //!   back to the boot limits, duplicate filter cleared, emergency stop cleared. A `Hello` with
 //!   the wrong version or schema hash is refused and closes any open session (everything off).
-//! * **Duplicates.** The last [`DUPLICATE_FILTER_LEN`] requests are remembered by
-//!   `(seq, CRC of the raw frame bytes)` with their outcome. A retry is answered again (the same
-//!   `Ack`/`Nack`/`Refused`; read-only replies — sensors, counters, limits, provisioning, boot
-//!   info — from the current state) and
-//!   never executed again.
+//! * **Duplicates** ([`duplicates`]). The last [`DUPLICATE_FILTER_LEN`] (8) distinct requests
+//!   of the session are remembered by `(seq, CRC of the raw frame bytes)` with their outcome. A
+//!   retry is answered again and never executed again: the same `Ack`/`Nack`/`Refused`; a data
+//!   reply (sensors, counters, limits, provisioning, boot info, board info) is built fresh from
+//!   the current state. A host with `F` requests in flight and `R` resends each stays safe
+//!   while `F · (R + 1) ≤ 8`.
 //! * **Counters.** `executed` counts requests carried out (`Ack` or data reply), `nacks` those
 //!   refused; duplicates count in neither. `frames_bad` counts frames failing COBS, CRC or
 //!   decoding; a frame with a good CRC but an unknown message is answered `Nack(BadFrame)`.
-//! * **`SetLimits`** checks every field against its cap first (`Refused{LimitExceeded}` naming the first field above its cap, nothing
-//!   changed); it is refused with `Busy` if it would lower `max_channels_on` below the channels
-//!   on now or `max_duty` below a running duty. The reply is the limits now in force.
+//! * **`SetLimits`** checks every field against its cap first (`Refused{LimitExceeded}` naming
+//!   the first field above its cap, nothing changed); then a limit that admits nothing
+//!   (`max_on_ms`, `heat_budget_ms`, `max_channels_on`, `watchdog_ms` or `max_duty` of 0) is
+//!   `Nack(InvalidArgument)`; then it is refused with `Busy` if it would break what runs now:
+//!   `max_channels_on` below the channels on, `max_duty` below a running duty, or limits the
+//!   running gait would no longer pass `StartGait` under (its duty, pulse width, segments per
+//!   slot, or its schedule against a longer cool-down). `min_cooldown_ms` may be anything from
+//!   0 to its cap (the NiTi's recovery, not the wire's protection). The reply is the limits now
+//!   in force.
 //! * **Telemetry** never delays a reply: replies and events have their own queue, and a
 //!   telemetry frame only starts on the wire when that queue is empty. A frame due while the
 //!   previous one is still unsent is dropped, counted (`Counters::telemetry_dropped`) and
@@ -154,6 +161,7 @@
 extern crate std;
 
 pub mod config;
+pub mod duplicates;
 mod firmware;
 pub mod gait;
 pub mod hal;
@@ -163,6 +171,7 @@ pub mod time;
 pub mod tx;
 
 pub use config::{Config, ConfigError, FIRMWARE_VERSION};
-pub use firmware::{ALL_CHANNELS, DUPLICATE_FILTER_LEN, Firmware};
+pub use duplicates::DUPLICATE_FILTER_LEN;
+pub use firmware::{ALL_CHANNELS, Firmware};
 pub use hal::{HallAdc, NoAdc, NoAdcError, OnOff, OnOffError};
 pub use time::Millis;

@@ -16,10 +16,12 @@ impl embedded_hal::digital::OutputPin for Pin {
     }
 }
 
-/// 664 bytes measured on a 64-bit host after the thermal model (20-byte channels, the
-/// provisioning in the config): under two thirds of the ATmega88PA's 1 KiB SRAM, less on AVR
-/// (2-byte `usize`). Any growth past it must be a decision, so the bound is the measured size.
-const STATE_BOUND_8_CHANNELS: usize = 664;
+/// 696 bytes measured on a 64-bit host: 664 after the thermal model (20-byte channels, the
+/// provisioning in the config), then + 32 for the duplicate window of 8 requests (14-byte
+/// entries, `meshworm_protocol::DUPLICATE_WINDOW`, sized so a retrying host can never make a
+/// request run twice). About two thirds of the ATmega88PA's 1 KiB SRAM, less on AVR (2-byte
+/// `usize`). Any growth past it must be a decision, so the bound is the measured size.
+const STATE_BOUND_8_CHANNELS: usize = 696;
 
 #[test]
 fn state_fits_its_budget_for_8_channels() {

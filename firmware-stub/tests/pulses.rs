@@ -409,20 +409,30 @@ fn lowering_limits_then_raising_them_back() {
         bench.request(0, &pulse(1, 100)),
         refused(ErrorCode::ChannelBudget, LimitKind::MaxChannelsOn, 1, 0)
     );
-    // cannot lower the cap below what is on now
+    // a cap of zero channels admits nothing: not a limit (EmergencyStop stops everything)
     let zero = Limits {
         max_channels_on: 0,
         ..defaults
     };
     assert_eq!(
         bench.request(1, &Request::SetLimits(zero)),
-        Uplink::Nack(ErrorCode::Busy)
+        Uplink::Nack(ErrorCode::InvalidArgument)
     );
     assert_eq!(
         bench.request(2, &Request::SetLimits(defaults)),
         Uplink::Limits(defaults)
     );
     assert_eq!(bench.request(2, &pulse(1, 100)), Uplink::Ack);
+    // cannot lower the cap below what is on now (two channels)
+    assert_eq!(
+        bench.request(2, &Request::SetLimits(lower)),
+        Uplink::Nack(ErrorCode::Busy)
+    );
+    assert_eq!(
+        bench.limits(),
+        defaults,
+        "a refused SetLimits changes nothing"
+    );
     // Hello restores the boot-time limits
     bench.request(3, &Request::SetLimits(lower));
     let Uplink::HelloReply(info) = bench.request(4, &common::hello()) else {

@@ -269,8 +269,9 @@ fn delayed_duplicate_is_still_caught_after_other_requests() {
     let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
     let first = frame(100, &pulse(0, 100));
     bench.receive(0, &first);
-    // three other requests in between (the filter keeps four)
-    for seq in 101..104 {
+    // as many other requests in between as the filter has room for besides this one
+    let others = u16::try_from(meshworm_firmware::DUPLICATE_FILTER_LEN - 1).unwrap();
+    for seq in 101..101 + others {
         bench.receive(1, &frame(seq, &Request::Heartbeat));
     }
     bench.run_every_ms(2, 300);

@@ -24,6 +24,22 @@ use serde::{Deserialize, Serialize};
 /// A frame's sequence number. Wraps around at `u16::MAX`.
 pub type Seq = u16;
 
+/// Requests every board remembers in its duplicate filter: a frame whose `(seq, CRC)` is among
+/// the last `DUPLICATE_WINDOW` distinct requests the board executed in this session is answered
+/// again and never executed twice (docs/wire-format.md §8.2).
+///
+/// A host that keeps at most `F` requests in flight, sends a new one only when its oldest is
+/// settled, and resends each at most `R` times over an order-preserving link can never make the
+/// board execute a request twice if `F · (R + 1) ≤ DUPLICATE_WINDOW`. The Meshworm driver keeps
+/// one request in flight, so it allows up to `DUPLICATE_WINDOW − 1` resends.
+///
+/// ```
+/// use meshworm_protocol::DUPLICATE_WINDOW;
+/// let (in_flight, retries) = (1, 3); // the driver's defaults
+/// assert!(in_flight * (retries + 1) <= DUPLICATE_WINDOW);
+/// ```
+pub const DUPLICATE_WINDOW: usize = 8;
+
 /// Most ADC readings one frame carries ([`AdcCounts`]).
 pub const MAX_SENSORS_PER_FRAME: usize = 8;
 
@@ -318,8 +334,9 @@ pub struct ClosedLoopPulse {
     pub duty: Duty,
 }
 
-/// The board's safety limits. The firmware has compile-time hard caps for each; a host may
-/// lower them ([`Request::SetLimits`]), never raise them past the caps.
+/// The board's safety limits. The firmware has compile-time hard caps for each; a host may set
+/// each between 1 (0 for `min_cooldown_ms`) and its cap ([`Request::SetLimits`]), never past
+/// the cap, and never so that what runs now would break (docs/wire-format.md §8.5).
 #[derive(Serialize, Deserialize, MaxSize, Schema, Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {
     /// Longest on-time of one pulse, milliseconds (any duty).
@@ -331,7 +348,9 @@ pub struct Limits {
     /// ([`Provisioning`]) whatever this says; at 65535 (the usual cap and boot value) it never
     /// binds, and a host lowers it to drive more gently.
     pub heat_budget_ms: u16,
-    /// Shortest off-time between two pulses on one channel, milliseconds.
+    /// Shortest off-time between two pulses on one channel, milliseconds (the one limit that
+    /// is stricter when larger; 0 allowed: the coils' protection is the provisioned thermal
+    /// model, not this).
     pub min_cooldown_ms: u16,
     /// Most channels on at the same time (supply budget).
     pub max_channels_on: u8,
