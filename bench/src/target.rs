@@ -33,6 +33,7 @@ pub fn summarize_events(events: &[Event]) -> Vec<String> {
                 Some(done.channel),
             ),
             Event::Booted(boot) => (format!("board reset ({:?})", boot.cause), None),
+            Event::Reconnected(gap) => (format!("session lost and reopened: {gap}"), None),
             Event::GaitDone(_) => continue,
         };
         let slot = match groups.iter().position(|g| g.0 == key) {

@@ -40,10 +40,10 @@ use std::sync::{Arc, Mutex, MutexGuard, Weak, mpsc};
 use std::time::Duration;
 
 use meshworm_protocol::{
-    BoardInfo, ChannelSelect, ClosedLoopDone, ClosedLoopPulse, Counters, Decoder, Duty, ErrorCode,
-    Gait, GaitDone, Hello, Limits, PROTOCOL_VERSION, Pulse, REQUEST_FRAME_MAX, Request,
-    SCHEMA_HASH, SafetyTrip, SensorWindow, Sensors, Seq, Subscription, Telemetry, UPLINK_FRAME_MAX,
-    Uplink, WatchdogTrip, encode_frame,
+    BoardInfo, ChannelSelect, ClosedLoopDone, ClosedLoopPulse, Counters, DUPLICATE_WINDOW, Decoder,
+    Duty, ErrorCode, Gait, GaitDone, Hello, Limits, PROTOCOL_VERSION, Pulse, REQUEST_FRAME_MAX,
+    Request, SCHEMA_HASH, SafetyTrip, SensorWindow, Sensors, Seq, Subscription, Telemetry,
+    UPLINK_FRAME_MAX, Uplink, WatchdogTrip, encode_frame,
 };
 use meshworm_protocol::{Boot, BootInfo, Provisioning, ResetCause};
 
@@ -51,10 +51,16 @@ use crate::error::{ConnectError, Error, ProtocolError};
 use crate::serial::{DEFAULT_BAUD, SerialTransport};
 use crate::transport::{Clock, Transport, TransportError};
 
+mod reconnect;
+pub use reconnect::{Gap, GapCause, ReconnectPolicy, TelemetryItem};
+
 /// Default time to wait for one reply (transport time).
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(200);
 /// Default number of resends after a timeout.
 pub const DEFAULT_RETRIES: u32 = 3;
+/// Most resends after a timeout: one request in flight, resent at most this often, never leaves
+/// the board's duplicate window ([`DUPLICATE_WINDOW`]): `1 × (MAX_RETRIES + 1) ≤ DUPLICATE_WINDOW`.
+pub const MAX_RETRIES: u32 = DUPLICATE_WINDOW as u32 - 1;
 /// Default telemetry ring capacity (frames).
 pub const DEFAULT_TELEMETRY_CAPACITY: usize = 1024;
 /// Default event queue capacity.
@@ -77,6 +83,10 @@ pub enum Event {
     GaitDone(GaitDone),
     /// The board (re)started.
     Booted(Boot),
+    /// The reconnect policy ([`Builder::reconnect`]) rode out a lost session: the session is
+    /// open again, every channel is off, the limits and telemetry are put back as the [`Gap`]
+    /// says.
+    Reconnected(Gap),
 }
 
 /// The state of the session.
@@ -121,6 +131,8 @@ pub struct LinkStats {
     pub heartbeats: u64,
     /// Heartbeats that failed (timeout, refusal).
     pub heartbeat_failures: u64,
+    /// Lost sessions the reconnect policy rode out ([`Event::Reconnected`]).
+    pub reconnects: u64,
 }
 
 /// Options shared by the builder and the session.
@@ -134,6 +146,7 @@ struct Options {
     event_capacity: usize,
     host_version: u16,
     host_hash: u64,
+    reconnect: Option<ReconnectPolicy>,
 }
 
 impl Default for Options {
@@ -147,6 +160,7 @@ impl Default for Options {
             event_capacity: DEFAULT_EVENT_CAPACITY,
             host_version: PROTOCOL_VERSION,
             host_hash: SCHEMA_HASH,
+            reconnect: None,
         }
     }
 }
@@ -209,7 +223,10 @@ impl<T> Builder<T> {
         self
     }
 
-    /// How many times a request is resent after a timeout (default [`DEFAULT_RETRIES`]).
+    /// How many times a request is resent after a timeout (default [`DEFAULT_RETRIES`]), at
+    /// most [`MAX_RETRIES`]: with one request in flight and `retries` resends the client stays
+    /// inside the duplicate-window bound `in flight × (retries + 1) ≤ DUPLICATE_WINDOW`, so no
+    /// retry can make the board execute a request twice. [`Builder::open`] refuses more.
     #[must_use]
     pub fn retries(mut self, retries: u32) -> Self {
         self.options.retries = retries;
@@ -264,10 +281,30 @@ impl<T: Transport + 'static> Builder<T> {
     /// Opens the transport (if a port was given) and handshakes.
     ///
     /// # Errors
-    /// [`ConnectError::NoTransport`], [`ConnectError::Transport`] if the port does not open,
+    /// [`ConnectError::InvalidOption`] for more than [`MAX_RETRIES`] retries or a zero
+    /// reconnect interval, [`ConnectError::NoTransport`], [`ConnectError::Transport`] if the
+    /// port does not open,
     /// [`ConnectError::VersionMismatch`] (naming both sides) if host and board disagree,
     /// [`ConnectError::Timeout`] if the board does not answer.
     pub fn open(self) -> Result<Meshworm<T>, ConnectError> {
+        if self.options.retries > MAX_RETRIES {
+            return Err(ConnectError::InvalidOption {
+                option: "retries",
+                reason: format!(
+                    "{} resends of one request in flight exceed the board's duplicate window of \
+                     {DUPLICATE_WINDOW} requests (at most {MAX_RETRIES})",
+                    self.options.retries
+                ),
+            });
+        }
+        if let Some(policy) = self.options.reconnect
+            && policy.retry_every.is_zero()
+        {
+            return Err(ConnectError::InvalidOption {
+                option: "reconnect",
+                reason: "ReconnectPolicy::retry_every must be longer than zero".into(),
+            });
+        }
         let transport = match (self.transport, self.opener, self.port) {
             (Some(transport), _, _) => transport,
             (None, Some(opener), Some(port)) => opener(&port, self.baud)?,
@@ -351,6 +388,8 @@ struct Inner<T: Transport> {
     heartbeat: Duration,
     /// Whether the current exchange is a `Hello` (a `Booted` then is the start, not a reset).
     handshaking: bool,
+    /// The reconnect policy's bookkeeping.
+    recovery: reconnect::Recovery,
     /// Dropping this stops the heartbeat thread.
     _heartbeat_stop: Option<mpsc::Sender<()>>,
 }
@@ -423,6 +462,7 @@ impl<T: Transport + 'static> Meshworm<T> {
             last_tx: Duration::ZERO,
             heartbeat: Duration::from_millis(250),
             handshaking: false,
+            recovery: reconnect::Recovery::default(),
             _heartbeat_stop: None,
         };
         inner.handshake()?;
@@ -589,6 +629,8 @@ impl<T: Transport> Inner<T> {
         self.stats.events += 1;
         let event = match event {
             Uplink::Telemetry(t) => {
+                self.recovery.telemetry_received += 1;
+                self.recovery.last_telemetry_ms = Some(t.timestamp_ms);
                 if self.telemetry.len() >= self.options.telemetry_capacity {
                     self.telemetry.pop_front();
                     self.telemetry_dropped += 1;
@@ -679,6 +721,9 @@ impl<T: Transport> Inner<T> {
     }
 
     fn call(&mut self, request: &Request) -> Result<Uplink, Error> {
+        if self.options.reconnect.is_some() {
+            return self.call_riding_out(request);
+        }
         self.check_session()?;
         self.exchange(request)
     }
@@ -950,12 +995,20 @@ impl<T: Transport> Meshworm<T> {
         let deadline = start + Duration::from_millis(u64::from(pulse.max_on_ms)) + grace;
         let channel = pulse.channel;
         drop(inner);
-        let found = self.wait_until(
-            deadline,
-            &mut |e| matches!(e, Event::ClosedLoopDone(d) if d.channel == channel),
-        )?;
+        // a session ridden out meanwhile (reconnect policy) ended the closed loop
+        let found = self.wait_until(deadline, &mut |e| {
+            matches!(e, Event::ClosedLoopDone(d) if d.channel == channel)
+                || matches!(e, Event::Reconnected(_))
+        })?;
         match found {
             Some(Event::ClosedLoopDone(done)) => Ok(done),
+            Some(Event::Reconnected(gap)) => {
+                // the application sees the event too
+                self.lock()
+                    .events
+                    .push_front(Event::Reconnected(gap.clone()));
+                Err(Error::Interrupted(Box::new(gap)))
+            }
             _ => {
                 let waited = self.now().saturating_sub(start);
                 Err(Error::Timeout {
@@ -1063,8 +1116,15 @@ impl<T: Transport> Meshworm<T> {
             let mut inner = self.lock();
             let now = inner.transport.now();
             let slice_end = deadline.min(now + SLEEP_SLICE);
-            if let Some(event) = inner.pump_until(slice_end, matches)? {
-                return Ok(Some(event));
+            match inner.pump_until(slice_end, matches) {
+                Ok(Some(event)) => return Ok(Some(event)),
+                Ok(None) => {}
+                // the reconnect policy rides it out (or gives up with the error)
+                Err(lost) if inner.rides_out(&lost) => {
+                    inner.ride_out(lost)?;
+                    continue;
+                }
+                Err(e) => return Err(e),
             }
             if inner.transport.now() >= deadline {
                 return Ok(None);

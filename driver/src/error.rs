@@ -53,6 +53,13 @@ pub enum Error {
     /// A re-handshake failed.
     #[error(transparent)]
     Connect(#[from] Box<ConnectError>),
+    /// The session was lost while this request was on its way (or before it was sent) and the
+    /// reconnect policy ([`crate::Builder::reconnect`]) opened a new one. The request switches
+    /// something on, so it was **not** sent again: it may have run before the gap, but nothing
+    /// it started runs now (the new session starts with every channel off). Call it again to
+    /// go on. The gap is also queued as [`crate::Event::Reconnected`].
+    #[error("interrupted by a lost session, ridden out: {0}; the request was not repeated")]
+    Interrupted(Box<crate::Gap>),
 }
 
 impl Error {
@@ -123,6 +130,14 @@ pub enum ConnectError {
     /// Neither a transport nor a port was given to the builder.
     #[error("no transport: give the builder .transport(..) or .port(..)")]
     NoTransport,
+    /// A builder option is out of its range.
+    #[error("invalid option {option}: {reason}")]
+    InvalidOption {
+        /// The builder option.
+        option: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The transport could not be opened or failed during the handshake.
     #[error("transport: {0}")]
     Transport(#[from] TransportError),

@@ -93,7 +93,9 @@ impl Default for FaultConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CutMode {
     /// Like an unplugged USB adapter: `send`, `recv` and `reopen` fail with
-    /// [`TransportError::Disconnected`] until [`FaultHandle::repair`].
+    /// [`TransportError::Disconnected`] until [`FaultHandle::repair`] (or the time given to
+    /// [`FaultHandle::cut_until`]); `recv` first waits out its timeout, so the target's time
+    /// runs on (on a virtual clock it would otherwise stand still), and its bytes are lost.
     #[default]
     Unplugged,
     /// Like a broken wire: sends vanish, `recv` waits out its timeout (so a virtual-time target
@@ -163,6 +165,8 @@ impl std::fmt::Display for FaultStats {
 struct Control {
     config: FaultConfig,
     cut: Option<CutMode>,
+    /// Transport time at which a cut repairs itself ([`FaultHandle::cut_until`]).
+    repair_at: Option<Duration>,
     stats: FaultStats,
 }
 
@@ -212,11 +216,43 @@ impl FaultHandle {
             control.stats.cuts += 1;
         }
         control.cut = Some(mode);
+        control.repair_at = None;
+    }
+
+    /// Cuts the link in the given mode until the transport's clock reaches `at`, when it
+    /// repairs itself (e.g. a USB adapter that re-enumerates after a while, in virtual time
+    /// where no other thread could repair it).
+    ///
+    /// ```
+    /// use std::time::Duration;
+    /// use meshworm_driver::{CutMode, FaultConfig, FaultyLink, Transport};
+    /// # use meshworm_driver::TransportError;
+    /// # #[derive(Default)] struct Idle(Duration);
+    /// # impl Transport for Idle {
+    /// #     fn send(&mut self, _: &[u8]) -> Result<(), TransportError> { Ok(()) }
+    /// #     fn recv(&mut self, _: &mut [u8], t: Duration) -> Result<usize, TransportError> { self.0 += t; Ok(0) }
+    /// #     fn now(&self) -> Duration { self.0 }
+    /// #     fn reopen(&mut self) -> Result<(), TransportError> { Ok(()) }
+    /// # }
+    /// let mut link = FaultyLink::new(Idle::default(), FaultConfig::default(), 1);
+    /// link.handle().cut_until(CutMode::Unplugged, Duration::from_millis(100));
+    /// assert!(link.send(&[1, 0]).is_err());
+    /// // an unplugged link still lets the board's time run (and loses what it says)
+    /// let mut buf = [0u8; 8];
+    /// assert!(link.recv(&mut buf, Duration::from_millis(150)).is_err());
+    /// assert!(link.reopen().is_ok(), "repaired at 100 ms");
+    /// assert!(link.send(&[1, 0]).is_ok());
+    /// ```
+    pub fn cut_until(&self, mode: CutMode, at: Duration) {
+        self.cut_with(mode);
+        self.lock().repair_at = Some(at);
     }
 
     /// Repairs a cut link.
     pub fn repair(&self) {
-        self.lock().cut = None;
+        let mut control = self.lock();
+        control.cut = None;
+        control.repair_at = None;
     }
 
     /// Whether the link is cut now.
@@ -269,6 +305,7 @@ impl<T: Transport> FaultyLink<T> {
                 control: Arc::new(Mutex::new(Control {
                     config,
                     cut: None,
+                    repair_at: None,
                     stats: FaultStats::default(),
                 })),
                 seed,
@@ -371,8 +408,15 @@ impl<T: Transport> FaultyLink<T> {
         result
     }
 
+    /// The cut in force now (a cut whose repair time has come is repaired here).
     fn cut_mode(&self) -> Option<CutMode> {
-        self.handle.lock().cut
+        let now = self.inner.now();
+        let mut control = self.handle.lock();
+        if control.repair_at.is_some_and(|at| now >= at) {
+            control.cut = None;
+            control.repair_at = None;
+        }
+        control.cut
     }
 
     fn lost_to_cut(&self, bytes: usize) {
@@ -454,6 +498,13 @@ impl<T: Transport> Transport for FaultyLink<T> {
         loop {
             match self.cut_mode() {
                 Some(CutMode::Unplugged) => {
+                    // the board runs on while unplugged (on a virtual clock its time passes
+                    // only here); whatever it says is lost
+                    let left = deadline.saturating_sub(self.inner.now());
+                    if !left.is_zero() {
+                        let n = self.inner.recv(&mut scratch, left)?;
+                        self.lost_to_cut(n);
+                    }
                     return Err(TransportError::Disconnected(
                         "link cut (fault injector)".into(),
                     ));

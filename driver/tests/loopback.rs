@@ -229,9 +229,10 @@ fn retried_requests_execute_once_on_the_real_firmware() {
     let seed = 7;
     let link = FaultyLink::new(Loopback::new(), config, seed);
     let faults = link.handle();
+    // the most resends the driver allows: still inside the board's duplicate window
     let client = Meshworm::builder()
         .transport(link)
-        .retries(8)
+        .retries(meshworm_driver::MAX_RETRIES)
         .open()
         .unwrap();
     let mut acked = 0u32;

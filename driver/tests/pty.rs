@@ -258,3 +258,161 @@ fn cutting_the_pty_mid_session_reports_disconnected_and_reconnect_works() {
     assert!(lock_sim(&sim).gate_duties().iter().all(|&d| d == 0.0));
     drop(bridge);
 }
+
+/// Points `link` at `target` atomically (as udev does for `/dev/serial/by-id/…` when an adapter
+/// re-enumerates under another name).
+fn relink(target: &str, link: &std::path::Path) {
+    let tmp = link.with_extension("new");
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(target, &tmp).unwrap();
+    std::fs::rename(&tmp, link).unwrap();
+}
+
+/// Done-when (issue 17): the PTY server is killed mid-gait and restarted — the port vanishes
+/// and comes back under a new `/dev/pts/N` behind a stable name — and the reconnect policy
+/// rides it out: re-handshake, the experiment told (an `Event::Reconnected`, a gap in the
+/// telemetry stream), every channel known off, telemetry and limits put back; the application
+/// restarts the gait on the new board.
+#[test]
+fn killing_and_restarting_the_pty_server_mid_gait_is_ridden_out() {
+    use meshworm_driver::{GapCause, ReconnectPolicy, TelemetryItem};
+    use meshworm_protocol::{Limits, SensorWindow, Subscription};
+
+    let dir = std::env::temp_dir().join(format!("meshworm-reconnect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("board");
+    let mut first = Served::start("paper", 31);
+    relink(&first.path, &link);
+    let policy = ReconnectPolicy {
+        give_up_after: Duration::from_secs(20),
+        retry_every: Duration::from_millis(100),
+        ..ReconnectPolicy::default()
+    };
+    let board = Meshworm::builder()
+        .port(link.to_str().unwrap())
+        .baud(115_200)
+        .timeout(Duration::from_millis(300))
+        .retries(3)
+        .reconnect(policy)
+        .open()
+        .unwrap();
+    let lowered = Limits {
+        max_on_ms: 1000,
+        ..board.limits()
+    };
+    board.set_limits(&lowered).unwrap();
+    let subscription = Subscription {
+        period_ms: 20,
+        sensors: SensorWindow { first: 0, count: 5 },
+        channels_first: 0,
+    };
+    board.subscribe(&subscription).unwrap();
+    let gait = meshworm_driver::gait::short_wave(5, 1000, 150, Duty::FULL, None);
+    board.start_gait(&gait).unwrap();
+    board.sleep(Duration::from_millis(1300)).unwrap(); // mid-gait
+    let frames_before = board.telemetry_received();
+    assert!(
+        frames_before > 30,
+        "{frames_before} telemetry frames before the kill"
+    );
+    let pulses_on_first: u32 = lock_sim(&first.sim).gate_stats().pulses.iter().sum();
+    assert!(pulses_on_first >= 5, "the gait ran on the first server");
+
+    // kill the server; restart it 800 ms later on a new PTY, behind the same name
+    first.cut();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let restarter = {
+        let link = link.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(800));
+            let second = Served::start("paper", 32);
+            relink(&second.path, &link);
+            tx.send(second.sim.clone()).unwrap();
+            second
+        })
+    };
+    // the application just keeps waiting; the policy rides the gap out
+    board.sleep(Duration::from_millis(3000)).unwrap();
+    let second_sim = rx.recv().unwrap();
+    let second = restarter.join().unwrap();
+    assert_eq!(board.session(), SessionState::Open);
+
+    // the experiment is told …
+    let events = board.take_events();
+    let gap = events
+        .iter()
+        .find_map(|e| match e {
+            Event::Reconnected(gap) => Some(gap.clone()),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no Reconnected event: {events:?}"));
+    println!("{gap}; boot info after it: {:?}", gap.boot);
+    assert!(matches!(gap.cause, GapCause::Disconnected(_)), "{gap:?}");
+    assert_eq!(
+        gap.board_restarted(),
+        Some(true),
+        "a new server is a new board"
+    );
+    assert!(
+        gap.duration() >= Duration::from_millis(700),
+        "{:?}",
+        gap.duration()
+    );
+    assert!(gap.attempts >= 2, "{gap:?}");
+    assert_eq!(gap.restored_limits, Some(lowered));
+    assert_eq!(gap.restored_subscription, Some(subscription));
+    assert_eq!(board.limits(), lowered);
+    // … and sees the gap in its telemetry stream, with everything off after it
+    let items = board.take_telemetry_marked();
+    let at = items
+        .iter()
+        .position(|i| matches!(i, TelemetryItem::Gap(_)))
+        .expect("the gap is marked in the telemetry stream");
+    assert_eq!(at as u64, gap.telemetry_index);
+    let after: Vec<_> = items[at + 1..]
+        .iter()
+        .filter_map(|i| match i {
+            TelemetryItem::Frame(f) => Some(f.clone()),
+            TelemetryItem::Gap(_) => None,
+        })
+        .collect();
+    assert!(
+        after.len() >= 10,
+        "telemetry flows again: {} frames",
+        after.len()
+    );
+    assert!(
+        after.iter().all(|f| f.channels_on == 0),
+        "every channel off after the gap"
+    );
+    // ground truth on the new board: nothing on, nothing ever switched on
+    assert!(
+        lock_sim(&second_sim)
+            .gate_duties()
+            .iter()
+            .all(|&d| d == 0.0)
+    );
+    assert_eq!(
+        lock_sim(&second_sim)
+            .gate_stats()
+            .pulses
+            .iter()
+            .sum::<u32>(),
+        0
+    );
+    // the application restarts the gait on the new board
+    board.start_gait(&gait).unwrap();
+    board.sleep(Duration::from_millis(1200)).unwrap();
+    assert!(
+        lock_sim(&second_sim)
+            .gate_stats()
+            .pulses
+            .iter()
+            .sum::<u32>()
+            >= 3,
+        "the restarted gait drives the new board"
+    );
+    drop(board);
+    drop(second);
+    let _ = std::fs::remove_dir_all(&dir);
+}
