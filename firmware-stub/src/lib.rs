@@ -3,7 +3,9 @@
 //! The Meshworm board's firmware core, written once: the real ATmega88PA board runs it over
 //! its HAL, and the emulator (`meshworm-sim`) runs the very same code over emulated pins.
 //! `#![no_std]`, no allocation, and no panic reachable from any input: whatever bytes arrive,
-//! the worst outcome is a typed `Nack` and every MOSFET channel off.
+//! the worst outcome is a typed `Nack`. A corrupt frame changes nothing (a running pulse runs to
+//! its end); only when no request frame arrives for `watchdog_ms` does the link watchdog switch
+//! every MOSFET channel off.
 //!
 //! A NiTi coil left on burns through the polyester mesh, so the safety interlocks below are
 //! enforced here, whatever the host asks.
@@ -103,12 +105,13 @@
 //! * **simultaneous channels** `max_channels_on` (`Refused{ChannelBudget}`; skipped gait pulse:
 //!   `SafetyTrip{ChannelBudget}`). A gait contracting more segments per slot is refused.
 //! * **max duty** (`Refused{LimitExceeded, MaxDuty}`; gait pulses are clamped to it).
-//! * **link watchdog** — no valid frame for `watchdog_ms` during a session: every channel off,
-//!   gait stopped, closed loop aborted; `WatchdogTripped` is queued when the next valid frame
-//!   arrives (corrupt frames do not feed the watchdog).
-//! * **emergency stop** — every channel off, latched until `Hello`: while latched, requests
-//!   that would switch a channel on get `Nack(EmergencyStopped)`; reads, `ChannelOff` and
-//!   `StopGait` still work.
+//! * **link watchdog** — no request frame for `watchdog_ms` during a session: every channel off,
+//!   gait stopped, closed loop aborted, no `SafetyTrip` (the session, limits and telemetry
+//!   stay); `WatchdogTripped` is queued after the reply to the next request frame (corrupt
+//!   frames, and frames answered `Nack(BadFrame)`, do not feed the watchdog).
+//! * **emergency stop** — every channel off, latched until `Hello`: while latched, the three
+//!   requests that switch a channel on (`Pulse`, `StartGait`, `ClosedLoopPulse`) get
+//!   `Nack(EmergencyStopped)`; everything else still works.
 //! * **hardware faults** — any gate or ADC error: every gate written off, gait stopped, closed
 //!   loop aborted, `SafetyTrip{channel: 255, HardwareFault}`, and the request that hit it gets
 //!   `Nack(HardwareFault)`. Not latched: the next request may try again.

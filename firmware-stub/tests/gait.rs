@@ -637,3 +637,59 @@ fn a_late_poll_on_a_finite_gait_finishes_it_with_its_cycle_count() {
     assert_eq!(bench.fw.gait_phase(), None);
     assert_eq!(bench.fw.channels_on(), 0);
 }
+
+/// wire-format §8.7's formula and its worked example: wave starts `(k + ⌊w·S/W⌋) mod S`, slot
+/// starts `⌊k·P/S⌋`, backward = the whole pattern mirrored.
+#[test]
+fn the_documented_schedule_formula_and_example_hold() {
+    use meshworm_firmware::gait::{contracts, slot_offset_ms};
+    let gait = |waves, wave_length, segments, period_ms, direction| Gait {
+        waves,
+        wave_length,
+        segments,
+        period_ms,
+        pulse_ms: 50,
+        duty: Duty::FULL,
+        direction,
+        cycles: None,
+    };
+    let set = |g: &Gait, slot| -> Vec<u8> {
+        (0..g.segments).filter(|&s| contracts(g, slot, s)).collect()
+    };
+    let forward = gait(2, 1, 5, 2500, Direction::Forward);
+    assert_eq!(set(&forward, 0), vec![0, 2]);
+    assert_eq!(set(&forward, 4), vec![1, 4]);
+    let backward = gait(2, 1, 5, 2500, Direction::Backward);
+    assert_eq!(set(&backward, 0), vec![2, 4]);
+    for slot in 0..5 {
+        let mirrored: Vec<u8> = set(&forward, slot).iter().map(|s| 4 - s).rev().collect();
+        assert_eq!(set(&backward, slot), mirrored, "slot {slot}");
+    }
+    // the formula itself, for every small shape
+    for segments in 1u8..=9 {
+        for waves in 1..=segments {
+            for wave_length in 1..=segments / waves {
+                let g = gait(waves, wave_length, segments, 1000, Direction::Forward);
+                for slot in 0..segments {
+                    let s = u32::from(segments);
+                    let mut want: Vec<u8> = (0..u32::from(waves))
+                        .flat_map(|w| {
+                            let start = (u32::from(slot) + w * s / u32::from(waves)) % s;
+                            (0..u32::from(wave_length)).map(move |i| ((start + i) % s) as u8)
+                        })
+                        .collect();
+                    want.sort_unstable();
+                    want.dedup();
+                    assert_eq!(set(&g, slot), want, "{g:?} slot {slot}");
+                }
+            }
+        }
+    }
+    let three = gait(1, 1, 3, 1000, Direction::Forward);
+    assert_eq!(
+        (0..3)
+            .map(|k| slot_offset_ms(&three, k))
+            .collect::<Vec<_>>(),
+        vec![0, 333, 666]
+    );
+}

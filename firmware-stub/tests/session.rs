@@ -364,3 +364,104 @@ fn counters_request_matches_the_api() {
     // the API view counts the GetCounters itself as executed
     assert_eq!(bench.fw.counters().executed, counters.executed + 1);
 }
+
+/// wire-format §8.9 and the README: a corrupt frame of any kind changes nothing — a running
+/// pulse runs to its end, nothing is answered but a good-CRC undecodable frame.
+#[test]
+fn a_corrupt_frame_leaves_a_running_pulse_on() {
+    let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
+    assert_eq!(bench.request(0, &pulse(4, 250)), Uplink::Ack);
+    bench.uplinks.clear();
+    let mut crc_fail = frame(3, &Request::ChannelOff(ChannelSelect::All));
+    crc_fail[2] ^= 0x01;
+    let mut truncated = frame(4, &Request::ChannelOff(ChannelSelect::All));
+    truncated.remove(truncated.len() - 2);
+    let garbage = [0x42u8; 60];
+    for (t, bytes) in [
+        (50, crc_fail.as_slice()),
+        (60, truncated.as_slice()),
+        (70, garbage.as_slice()),
+        (71, &[0x00][..]),
+        (80, &[0x01, 0x00][..]),
+    ] {
+        bench.receive(t, bytes);
+        assert!(bench.on(4), "still on after the corrupt frame at {t} ms");
+    }
+    assert!(
+        bench.uplinks.is_empty(),
+        "no reply to corrupt frames: {:?}",
+        bench.uplinks
+    );
+    bench.run_every_ms(81, 300);
+    assert_eq!(
+        bench.edges(4),
+        vec![(0, true), (250, false)],
+        "ran to its end"
+    );
+    assert_eq!(bench.fw.counters().frames_bad, 4);
+}
+
+/// wire-format §8.6: while an emergency stop is latched exactly `Pulse`, `StartGait` and
+/// `ClosedLoopPulse` are refused; every other request works as usual.
+#[test]
+fn an_emergency_stop_refuses_exactly_the_three_requests_that_switch_on() {
+    use meshworm_protocol::{ClosedLoopPulse, SensorWindow, Subscription};
+    let mut bench = Bench::<8>::session(Config::ATMEGA88PA);
+    assert_eq!(bench.request(0, &Request::EmergencyStop), Uplink::Ack);
+    let gait = meshworm_firmware::gait::short_wave(
+        5,
+        2500,
+        200,
+        Duty::FULL,
+        meshworm_protocol::Direction::Forward,
+        None,
+    );
+    let closed_loop = ClosedLoopPulse {
+        channel: 0,
+        target_counts: 10,
+        max_on_ms: 100,
+        duty: Duty::FULL,
+    };
+    for refused in [
+        pulse(0, 100),
+        Request::StartGait(gait),
+        Request::ClosedLoopPulse(closed_loop),
+    ] {
+        assert_eq!(
+            bench.request(1, &refused),
+            Uplink::Nack(ErrorCode::EmergencyStopped),
+            "{refused:?}"
+        );
+    }
+    let limits = bench.limits();
+    let window = SensorWindow { first: 0, count: 2 };
+    for works in [
+        Request::Heartbeat,
+        Request::ChannelOff(ChannelSelect::All),
+        Request::ChannelOff(ChannelSelect::One(1)),
+        Request::StopGait,
+        Request::ReadSensors(window),
+        Request::Subscribe(Subscription {
+            period_ms: 100,
+            sensors: window,
+            channels_first: 0,
+        }),
+        Request::Unsubscribe,
+        Request::GetLimits,
+        Request::SetLimits(limits),
+        Request::GetCounters,
+        Request::GetProvisioning,
+        Request::GetBootInfo,
+        Request::EmergencyStop,
+    ] {
+        let reply = bench.request(2, &works);
+        assert!(
+            !matches!(reply, Uplink::Nack(_) | Uplink::Refused(_)),
+            "{works:?} while latched: {reply:?}"
+        );
+    }
+    assert!(bench.fw.emergency_stopped());
+    bench.request(3, &hello());
+    assert!(!bench.fw.emergency_stopped(), "Hello clears it");
+    assert_eq!(bench.request(3, &pulse(0, 100)), Uplink::Ack);
+}

@@ -111,3 +111,77 @@ fn the_watchdog_limit_can_be_changed() {
     bench.run_deadlines(400);
     assert_eq!(bench.fw.counters().trips, 1);
 }
+
+/// wire-format §8.4: frames answered `Nack(BadFrame)` do not feed the watchdog either; a trip
+/// sends no `SafetyTrip`, and the session survives it with its limits and its telemetry.
+#[test]
+fn bad_frame_nacks_do_not_feed_it_and_the_session_survives_a_trip() {
+    let mut bench = board();
+    let lowered = common::limits_with(bench.limits(), |l| l.min_cooldown_ms = 150);
+    bench.request(0, &Request::SetLimits(lowered));
+    let subscription = meshworm_protocol::Subscription {
+        period_ms: 100,
+        sensors: meshworm_protocol::SensorWindow { first: 0, count: 1 },
+        channels_first: 0,
+    };
+    assert_eq!(
+        bench.request(0, &Request::Subscribe(subscription)),
+        Uplink::Ack
+    );
+    start_activity(&mut bench);
+    // seq 9, no such request variant, good CRC: answered, but not a request
+    let content = [9u8, 200];
+    let crc = meshworm_protocol::CRC16.checksum(&content);
+    let mut raw = content.to_vec();
+    raw.extend(crc.to_le_bytes());
+    let mut encoded = [0u8; 16];
+    let n = cobs::encode(&raw, &mut encoded);
+    let mut bad = encoded[..n].to_vec();
+    bad.push(0);
+    bench.run_every_ms(1, 600);
+    bench.receive(600, &bad);
+    assert!(
+        bench
+            .uplinks
+            .iter()
+            .any(|(_, e)| e.seq == 9
+                && e.body == Uplink::Nack(meshworm_protocol::ErrorCode::BadFrame))
+    );
+    bench.run_every_ms(601, 1000);
+    assert_eq!(
+        bench.fw.channels_on(),
+        0,
+        "tripped at 1000 ms despite the frame at 600"
+    );
+    assert_eq!(bench.fw.counters().trips, 1);
+    let after_trip = bench.uplinks.len();
+    bench.run_every_ms(1001, 1500);
+    assert!(bench.fw.session_open(), "the session survives a trip");
+    assert_eq!(bench.limits(), lowered, "and its limits");
+    let later: Vec<_> = bench.uplinks[after_trip..]
+        .iter()
+        .map(|(_, e)| e.body.clone())
+        .collect();
+    assert!(
+        later
+            .iter()
+            .filter(|b| matches!(b, Uplink::Telemetry(_)))
+            .count()
+            >= 4,
+        "telemetry keeps running: {later:?}"
+    );
+    assert!(
+        bench
+            .events()
+            .iter()
+            .all(|e| !matches!(e, Uplink::SafetyTrip(_))),
+        "no SafetyTrip for a watchdog trip"
+    );
+    assert_eq!(bench.request(1500, &Request::Heartbeat), Uplink::Ack);
+    assert!(
+        bench
+            .events()
+            .iter()
+            .any(|e| matches!(e, Uplink::WatchdogTripped(_)))
+    );
+}

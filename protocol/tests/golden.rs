@@ -63,6 +63,15 @@ fn request_cases() -> Vec<(&'static str, Seq, Request, &'static str)> {
             }),
             "01 01 0d 01 ef 9b af cd f8 ac d1 91 01 10 6c 00",
         ),
+        (
+            "hello_current",
+            1,
+            Request::Hello(Hello {
+                protocol_version: 2,
+                schema_hash: 0xc146_6f9d_2c03_bc9d,
+            }),
+            "02 01 0e 02 9d f9 8e e0 d2 f3 9b a3 c1 01 fb 6f 00",
+        ),
         ("heartbeat", 1, Request::Heartbeat, "05 01 01 1f 3e 00"),
         (
             "pulse",
@@ -535,6 +544,7 @@ fn worked_examples_of_the_document_match_the_encoder() {
         "ack",
         "sensors",
         "hello",
+        "hello_current",
         "refused",
     ];
     for name in examples {
@@ -651,6 +661,75 @@ fn document_describes_every_field_of_every_payload_in_wire_order() {
             description = &description[at + name.len()..];
         }
     }
+}
+
+/// The value after `` `NAME` = `` on the document's "Current values" line (backticks and a
+/// trailing "bytes"/"requests" stripped).
+fn doc_current_value(name: &str) -> String {
+    let marker = format!("`{name}` = ");
+    let start = WIRE_FORMAT_DOC
+        .find(&marker)
+        .unwrap_or_else(|| panic!("docs/wire-format.md does not state {marker}"))
+        + marker.len();
+    WIRE_FORMAT_DOC[start..]
+        .split([',', '\n', ' '])
+        .next()
+        .unwrap()
+        .trim_matches('`')
+        .to_owned()
+}
+
+/// Issue 17: a client must be able to open a session from the document alone, so the document
+/// states the schema hash, and this test *extracts* it from the document and compares it with
+/// the code — and every other 64-bit hex value in the document that is not one of the two
+/// documented constants (the illustrative hash of Example 5, FNV-1a's offset) is it too, so no
+/// stale copy survives a schema change.
+#[test]
+fn document_states_the_schema_hash_of_the_code() {
+    let stated = doc_current_value("SCHEMA_HASH");
+    let digits = stated
+        .strip_prefix("0x")
+        .unwrap_or_else(|| panic!("SCHEMA_HASH in the document is not hex: {stated}"));
+    let value = u64::from_str_radix(digits, 16)
+        .unwrap_or_else(|e| panic!("SCHEMA_HASH in the document ({stated}): {e}"));
+    assert_eq!(
+        value, SCHEMA_HASH,
+        "docs/wire-format.md states SCHEMA_HASH = {stated}, the code has {SCHEMA_HASH:#018x}"
+    );
+    let known = [0x0123_4567_89ab_cdef_u64, 0xcbf2_9ce4_8422_2325];
+    let bytes = WIRE_FORMAT_DOC.as_bytes();
+    let mut others = 0;
+    for (at, _) in WIRE_FORMAT_DOC.match_indices("0x") {
+        let hex: String = WIRE_FORMAT_DOC[at + 2..]
+            .chars()
+            .take_while(char::is_ascii_hexdigit)
+            .collect();
+        let boundary = at == 0 || !bytes[at - 1].is_ascii_alphanumeric();
+        if hex.len() != 16 || !boundary {
+            continue;
+        }
+        let v = u64::from_str_radix(&hex, 16).unwrap();
+        if !known.contains(&v) {
+            others += 1;
+            assert_eq!(
+                v, SCHEMA_HASH,
+                "a stale schema hash 0x{hex} in docs/wire-format.md"
+            );
+        }
+    }
+    assert!(
+        others >= 3,
+        "the hash appears at the top, in §8 and in Example 5b"
+    );
+    // and the same for the other constants on that line
+    assert_eq!(
+        doc_current_value("DUPLICATE_WINDOW"),
+        meshworm_protocol::DUPLICATE_WINDOW.to_string()
+    );
+    assert_eq!(
+        doc_current_value("PROTOCOL_VERSION"),
+        PROTOCOL_VERSION.to_string()
+    );
 }
 
 #[test]
