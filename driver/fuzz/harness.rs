@@ -151,7 +151,9 @@ struct Scripted(Arc<Mutex<Board>>);
 
 impl Scripted {
     fn board(&self) -> std::sync::MutexGuard<'_, Board> {
-        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 }
 

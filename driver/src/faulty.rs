@@ -500,8 +500,8 @@ impl<T: Transport> Transport for FaultyLink<T> {
                 Some(CutMode::Unplugged) => {
                     // the board runs on while unplugged (on a virtual clock its time passes
                     // only here); whatever it says is lost
-                    let left = deadline.saturating_sub(self.inner.now());
-                    if !left.is_zero() {
+                    while self.inner.now() < deadline {
+                        let left = deadline.saturating_sub(self.inner.now());
                         let n = self.inner.recv(&mut scratch, left)?;
                         self.lost_to_cut(n);
                     }

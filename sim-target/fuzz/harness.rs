@@ -43,7 +43,9 @@ pub fn run(text: &str) -> Result<Outcome, String> {
             if let SceneError::Invalid { .. } = &error
                 && !message.starts_with(ORIGIN)
             {
-                return Err(format!("an invalid scene's error does not name the file: {message}"));
+                return Err(format!(
+                    "an invalid scene's error does not name the file: {message}"
+                ));
             }
             if message.trim().is_empty() {
                 return Err(format!("an error without a message: {error:?}"));
@@ -55,7 +57,9 @@ pub fn run(text: &str) -> Result<Outcome, String> {
     let _ = scene.segments();
     if let Err((field, message)) = meshworm_sim::provision::check(&scene) {
         if field.is_empty() || message.is_empty() {
-            return Err(format!("an unprotectable scene without a reason: {field:?} {message:?}"));
+            return Err(format!(
+                "an unprotectable scene without a reason: {field:?} {message:?}"
+            ));
         }
         return Ok(Outcome::Unprotectable);
     }

@@ -156,4 +156,3 @@ fn every_builtin_scene_loads_builds_and_runs() {
         Ok(Outcome::Invalid)
     );
 }
-

@@ -24,6 +24,7 @@
 //! ```
 
 pub mod gates;
+pub mod ledger;
 pub mod target;
 pub mod tolerance;
 pub mod wire;

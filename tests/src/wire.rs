@@ -59,6 +59,37 @@ pub fn request_frame(seq: Seq, request: &Request) -> Vec<u8> {
     }
 }
 
+/// Encodes one uplink message as a frame.
+///
+/// ```
+/// use meshworm_tests::wire::{decode_uplinks, uplink_frame};
+/// let frame = uplink_frame(4, &meshworm_protocol::Uplink::Ack);
+/// assert_eq!(decode_uplinks(&frame)[0].as_ref().unwrap().seq, 4);
+/// ```
+pub fn uplink_frame(seq: Seq, body: &Uplink) -> Vec<u8> {
+    let mut buf = [0u8; UPLINK_FRAME_MAX];
+    match encode_frame(seq, body, &mut buf) {
+        Ok(n) => buf.get(..n).map(<[u8]>::to_vec).unwrap_or_default(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Decodes every request frame in `bytes` (a fresh decoder).
+///
+/// ```
+/// use meshworm_protocol::Request;
+/// use meshworm_tests::wire::{decode_requests, request_frame};
+/// let got = decode_requests(&request_frame(9, &Request::Heartbeat));
+/// assert_eq!(got[0].as_ref().unwrap().body, Request::Heartbeat);
+/// ```
+pub fn decode_requests(bytes: &[u8]) -> Vec<Result<Envelope<Request>, FrameError>> {
+    let mut decoder: Decoder<REQUEST_FRAME_MAX> = Decoder::new();
+    bytes
+        .iter()
+        .filter_map(|&b| decoder.push::<Request>(b))
+        .collect()
+}
+
 /// Decodes every uplink frame in `bytes` (a fresh decoder).
 pub fn decode_uplinks(bytes: &[u8]) -> Vec<Result<Envelope<Uplink>, FrameError>> {
     let mut decoder: Decoder<UPLINK_FRAME_MAX> = Decoder::new();

@@ -322,3 +322,160 @@ suite! {
         Ok(())
     }
 }
+
+/// The ledger of the fault soaks (`meshworm_tests::ledger`) catches what it is there to catch:
+/// a frame the board executes a second time (resent after 8 other requests, past the board's
+/// duplicate window), and a reply the driver took that the board never sent.
+#[test]
+fn the_ledger_catches_a_double_execution_and_a_lost_acknowledgement() {
+    use meshworm_driver::{SimTransport, Transport, TransportError};
+    use meshworm_tests::ledger::{BoardTap, HostTap, Ledger};
+
+    let (transport, sim) = SimTransport::builtin("pins-only", 5).unwrap();
+    let ledger = Ledger::new();
+    let mut board = BoardTap::new(transport, &ledger);
+    let mut exchange = |bytes: &[u8]| {
+        board.send(bytes).unwrap();
+        let mut buf = [0u8; 256];
+        let _ = board.recv(&mut buf, ms(20)).unwrap();
+    };
+    exchange(&wire::request_frame(
+        1,
+        &Request::Hello(meshworm_protocol::Hello {
+            protocol_version: meshworm_protocol::PROTOCOL_VERSION,
+            schema_hash: meshworm_protocol::SCHEMA_HASH,
+        }),
+    ));
+    let pulse = wire::request_frame(
+        100,
+        &Request::Pulse(meshworm_protocol::Pulse {
+            channel: 0,
+            duration_ms: 5,
+            duty: Duty::FULL,
+        }),
+    );
+    exchange(&pulse);
+    exchange(&pulse); // a retry inside the window: answered from the filter
+    let window = u16::try_from(meshworm_protocol::DUPLICATE_WINDOW).unwrap();
+    for seq in 0..window {
+        exchange(&wire::request_frame(200 + seq, &Request::Heartbeat));
+    }
+    exchange(&pulse); // past the window: the board runs it again
+    let report = ledger.finish(&lock_sim(&sim).firmware_counters());
+    println!("{report:?}");
+    assert_eq!(report.repeats, 2);
+    assert_eq!(report.double_executions, 1, "{report:?}");
+    assert_eq!(report.frame_count_mismatches, 0, "{report:?}");
+
+    /// A "board" that acknowledges everything without a board tap seeing anything.
+    struct Forger(Vec<u8>, Duration);
+    impl Transport for Forger {
+        fn send(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+            for envelope in wire::decode_requests(bytes).into_iter().flatten() {
+                let reply = match envelope.body {
+                    // the sample HelloReply speaks this protocol version and schema
+                    Request::Hello(_) => meshworm_protocol::samples::uplinks()[0].1.clone(),
+                    Request::GetProvisioning => {
+                        Uplink::Provisioning(meshworm_protocol::samples::provisioning())
+                    }
+                    _ => Uplink::Ack,
+                };
+                self.0.extend(wire::uplink_frame(envelope.seq, &reply));
+            }
+            Ok(())
+        }
+        fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+            if self.0.is_empty() {
+                self.1 += timeout;
+                return Ok(0);
+            }
+            let n = buf.len().min(self.0.len());
+            buf[..n].copy_from_slice(&self.0[..n]);
+            self.0.drain(..n);
+            Ok(n)
+        }
+        fn now(&self) -> Duration {
+            self.1
+        }
+        fn reopen(&mut self) -> Result<(), TransportError> {
+            Ok(())
+        }
+    }
+    let ledger = Ledger::new();
+    let client = meshworm_driver::Meshworm::builder()
+        .transport(HostTap::new(Forger(Vec::new(), Duration::ZERO), &ledger))
+        .open()
+        .unwrap();
+    client.heartbeat().unwrap();
+    let report = ledger.report();
+    assert!(report.lost_acknowledged >= 1, "{report:?}");
+}
+
+/// The duplicate window against the driver's retry policy: at the most resends the driver
+/// allows (`MAX_RETRIES`), with every reply lost for long stretches (so every resend is used),
+/// no request is executed twice — by the ledger on the board's side of the link — and the
+/// builder refuses one resend more.
+#[test]
+fn at_the_most_retries_the_driver_allows_no_request_runs_twice_emulator_only() {
+    use meshworm_driver::{FaultDirections, FaultyLink, MAX_RETRIES, Meshworm, SimTransport};
+    use meshworm_tests::ledger::{BoardTap, Ledger};
+
+    let seed = seed_or(505);
+    println!("seed {seed} (replay: MESHWORM_SEED={seed})");
+    let (transport, sim) = SimTransport::builtin("pins-only", seed).unwrap();
+    let ledger = Ledger::new();
+    let link = FaultyLink::new(
+        BoardTap::new(transport, &ledger),
+        FaultConfig {
+            drop_frame: 0.6,
+            directions: FaultDirections::ToHost,
+            ..FaultConfig::default()
+        },
+        seed,
+    );
+    let faults = link.handle();
+    let b = Meshworm::builder()
+        .transport(link)
+        .timeout(ms(30))
+        .retries(MAX_RETRIES)
+        .open()
+        .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut outcomes = Outcomes::default();
+    for i in 0..400u32 {
+        // every fourth request in a stretch where every reply is lost
+        let blackout = i % 4 == 0;
+        faults.set_config(FaultConfig {
+            drop_frame: if blackout { 1.0 } else { 0.6 },
+            directions: FaultDirections::ToHost,
+            ..FaultConfig::default()
+        });
+        let channel = rng.gen_range(0..8);
+        match rng.gen_range(0..3) {
+            0 => outcomes.record(&b.pulse(channel, ms(5), Duty::FULL)),
+            1 => outcomes.record(&b.read_sensors(0, 2)),
+            _ => outcomes.record(&b.heartbeat()),
+        }
+    }
+    faults.set_config(FaultConfig::default());
+    let stats = b.stats();
+    drop(b);
+    let report = ledger.finish(&lock_sim(&sim).firmware_counters());
+    println!(
+        "{} calls: {} ok, {} refused, {} timed out; {} frames sent, {} resends; ledger {report:?}",
+        400, outcomes.ok, outcomes.refused, outcomes.timeouts, stats.frames_sent, stats.retries
+    );
+    assert!(outcomes.other.is_empty(), "{:?}", outcomes.other);
+    assert!(outcomes.timeouts >= 90, "the blackouts used every resend");
+    assert!(report.repeats >= u64::from(MAX_RETRIES) * 90, "{report:?}");
+    assert_eq!(report.double_executions, 0, "{report:?}");
+    assert!(report.problems.is_empty(), "{:#?}", report.problems);
+    let (transport, _) = SimTransport::builtin("pins-only", seed).unwrap();
+    assert!(
+        Meshworm::builder()
+            .transport(transport)
+            .retries(MAX_RETRIES + 1)
+            .open()
+            .is_err()
+    );
+}

@@ -1,5 +1,7 @@
-//! The soak (emulator in-process only): one hour of **virtual** time on the paper scene with
-//! seeded random requests — valid, invalid and hostile — through a lightly damaged link.
+//! The soaks (emulator in-process only, virtual time).
+//!
+//! **The hour-long soak**: one hour of **virtual** time on the paper scene with seeded random
+//! requests — valid, invalid and hostile — through a lightly damaged link.
 //!
 //! Checks: no panic; every call returns a value or a typed error; no interlock violation in
 //! the gate history (max on-time ≤ the cap, cool-down ≥ the lowest the run ever allowed,
@@ -8,18 +10,37 @@
 //! the emulator's ground truth, no coil or mesh damaged, the hottest wire at or below the
 //! scene's damage limit and the hottest mesh contact below its glass transition. Prints a
 //! summary, with the refusals by code and limit; rerun with `MESHWORM_SEED=<seed>`.
-#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+//!
+//! **The fault soaks** (`fault_soak_paper_emulator_only`, `fault_soak_worm_100_emulator_only`):
+//! the same random requests on `paper` and on `worm-100`, for `MESHWORM_SOAK_HOURS` of virtual
+//! time (default 0.25 h: seconds of wall time in CI; the 24 h run is
+//! `MESHWORM_SOAK_HOURS=24 cargo test --release -p meshworm-tests --test soak fault_soak --
+//! --nocapture`), through a link with bit errors (1e-3 per byte), dropped and duplicated
+//! frames, cuts (the adapter unplugged for a while, or the wire silent), brown-outs, and server
+//! restarts (the port gone for seconds while the board behind it restarts), with the driver's
+//! reconnect policy on. A ledger on both sides of the faults (`meshworm_tests::ledger`) proves
+//! 0 double executions and 0 lost acknowledged requests; the emulator's ground truth proves no
+//! damage and the hottest wire at or under its limit. The line runs at the board's 115 200 baud.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use meshworm_driver::{Error, Event, FaultConfig, SessionState};
+use meshworm_driver::{
+    CutMode, DEFAULT_BAUD, Error, Event, FaultConfig, FaultyLink, Meshworm, ReconnectPolicy,
+    SessionState, SimTransport, TelemetryItem,
+};
+use meshworm_protocol::ResetCause;
 use meshworm_protocol::{
     ChannelSelect, ClosedLoopPulse, Direction, Duty, Gait, Limits, Pulse, Request, SensorWindow,
     Subscription, Uplink,
 };
 use meshworm_sim::link::lock_sim;
+use meshworm_sim::scene::Scene;
+use meshworm_sim::{Sim, shared};
 use meshworm_tests::gates::{self, Bounds};
+use meshworm_tests::ledger::{BoardTap, HostTap, Ledger};
+use meshworm_tests::tolerance::{RETRIES, SIM_REPLY_TIMEOUT};
 use meshworm_tests::{Target, TargetOptions, seed_or, suite};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -323,4 +344,307 @@ suite! {
         soak(t);
         Ok(())
     }
+}
+
+/// Virtual hours of each fault soak: `MESHWORM_SOAK_HOURS`, default 0.25.
+fn soak_hours() -> f64 {
+    std::env::var("MESHWORM_SOAK_HOURS")
+        .ok()
+        .and_then(|h| h.trim().parse::<f64>().ok())
+        .filter(|h| h.is_finite() && *h > 0.0)
+        .unwrap_or(0.25)
+}
+
+/// Faults the soak injects besides the link's own (bit errors, drops, duplicates).
+#[derive(Debug, Default)]
+struct Injected {
+    brownouts: u64,
+    server_restarts: u64,
+    unplugged_cuts: u64,
+    silent_cuts: u64,
+}
+
+/// An exponential wait with the given mean (a Poisson process of events).
+fn exponential(rng: &mut ChaCha8Rng, mean: Duration) -> Duration {
+    let u: f64 = rng.gen_range(1e-9..1.0);
+    mean.mul_f64(-u.ln())
+}
+
+fn fault_soak(scene_name: &str, seed: u64) {
+    let duration = Duration::from_secs_f64(soak_hours() * 3600.0);
+    println!(
+        "fault soak: seed {seed} (replay: MESHWORM_SEED={seed}), {duration:?} of virtual time on {scene_name}"
+    );
+    let wall = Instant::now();
+    let mut scene = Scene::builtin(scene_name).unwrap();
+    scene.board.baud = Some(DEFAULT_BAUD);
+    let sim = shared(Sim::new(&scene, seed).unwrap());
+    lock_sim(&sim).record_gate_history();
+    let ledger = Ledger::new();
+    let link_faults = FaultConfig {
+        bit_flip_per_byte: 1e-3,
+        drop_frame: 0.01,
+        duplicate_frame: 0.01,
+        ..FaultConfig::default()
+    };
+    let link = FaultyLink::new(
+        BoardTap::new(SimTransport::from_sim(sim.clone()), &ledger),
+        link_faults,
+        seed,
+    );
+    let faults = link.handle();
+    let b = Meshworm::builder()
+        .transport(HostTap::new(link, &ledger))
+        .timeout(SIM_REPLY_TIMEOUT)
+        .retries(RETRIES)
+        .telemetry_capacity(4096)
+        .reconnect(ReconnectPolicy::default())
+        .open()
+        .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+    let caps = b.info().caps;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut tally = Tally::default();
+    let mut injected = Injected::default();
+    let (mut interrupted, mut reconnected, mut telemetry_gaps, mut telemetry) =
+        (0u64, 0u64, 0u64, 0u64);
+    // each kind of fault at least once (at 20 %, 40 %, 60 %, 80 % of the run), then at random
+    let mut next_brownout = duration.mul_f64(0.2);
+    let mut next_cut = duration.mul_f64(0.4);
+    let mut next_restart = duration.mul_f64(0.6);
+    let mut next_silent = duration.mul_f64(0.8);
+    let mean_brownout = Duration::from_secs(20 * 60);
+    let mean_cut = Duration::from_secs(15 * 60);
+    let mean_restart = Duration::from_secs(60 * 60);
+    let mean_silent = Duration::from_secs(30 * 60);
+    let reset = |sim: &meshworm_sim::SharedSim, cause: ResetCause| {
+        let mut s = lock_sim(sim);
+        // the line is idle between calls: the ledger closes the board's life here
+        ledger.board_reset(&s.firmware_counters());
+        s.reset(cause);
+    };
+    loop {
+        let now = lock_sim(&sim).now();
+        if now >= duration {
+            break;
+        }
+        if now >= next_brownout {
+            reset(&sim, ResetCause::BrownOut);
+            injected.brownouts += 1;
+            next_brownout = now + exponential(&mut rng, mean_brownout);
+        }
+        if now >= next_restart {
+            // the server goes away with the port; the board behind it starts again (the
+            // physics goes on, so the firmware starts warm: an External reset)
+            faults.cut_until(CutMode::Unplugged, now + ms(rng.gen_range(1000..=5000)));
+            reset(&sim, ResetCause::External);
+            injected.server_restarts += 1;
+            next_restart = now + exponential(&mut rng, mean_restart);
+        }
+        if now >= next_cut {
+            faults.cut_until(CutMode::Unplugged, now + ms(rng.gen_range(300..=4000)));
+            injected.unplugged_cuts += 1;
+            next_cut = now + exponential(&mut rng, mean_cut);
+        }
+        if now >= next_silent {
+            faults.cut_until(CutMode::Silent, now + ms(rng.gen_range(500..=3000)));
+            injected.silent_cuts += 1;
+            next_silent = now + exponential(&mut rng, mean_silent);
+        }
+        if rng.gen_bool(0.45) {
+            match b.sleep(ms(rng.gen_range(0..=3000))) {
+                Ok(()) => {}
+                Err(e) => tally.untyped.push(format!("sleep: {e}")),
+            }
+        } else {
+            let request = random_request(&mut rng, &caps);
+            tally.requests += 1;
+            match b.request(&request) {
+                Ok(Uplink::Ack) => tally.acked += 1,
+                Ok(Uplink::Nack(code)) => {
+                    *tally.refusals.entry(format!("{code:?}")).or_default() += 1
+                }
+                Ok(Uplink::Refused(r)) => {
+                    *tally
+                        .refusals
+                        .entry(format!("{:?}/{:?}", r.code, r.limit))
+                        .or_default() += 1
+                }
+                Ok(_) => tally.replies += 1,
+                Err(Error::Timeout { .. }) => tally.timeouts += 1,
+                Err(Error::Interrupted(_)) => interrupted += 1,
+                Err(other) => tally.untyped.push(format!("{}: {other}", kind(&request))),
+            }
+            if matches!(request, Request::EmergencyStop) {
+                // an emergency stop latches until the next Hello
+                tally.reconnects += 1;
+                let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
+            }
+        }
+        assert!(
+            !tally
+                .untyped
+                .iter()
+                .any(|e| e.contains("emulated board failed")),
+            "seed {seed} at {:?}: {:?}",
+            lock_sim(&sim).now(),
+            tally.untyped
+        );
+        for event in b.take_events() {
+            match event {
+                Event::SafetyTrip(trip) => {
+                    *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1
+                }
+                Event::WatchdogTripped(_) => tally.watchdogs += 1,
+                Event::Reconnected(_) => reconnected += 1,
+                _ => {}
+            }
+        }
+        for item in b.take_telemetry_marked() {
+            match item {
+                TelemetryItem::Frame(_) => telemetry += 1,
+                TelemetryItem::Gap(_) => telemetry_gaps += 1,
+            }
+        }
+        assert_eq!(
+            b.session(),
+            SessionState::Open,
+            "seed {seed} at {:?}: the policy keeps the session ({:?})",
+            lock_sim(&sim).now(),
+            tally.untyped
+        );
+    }
+    faults.repair();
+    faults.set_config(FaultConfig::default());
+    b.all_off().unwrap();
+    let fault_stats = faults.stats();
+    let link = b.stats();
+    drop(b);
+    let s = lock_sim(&sim);
+    let report = ledger.finish(&s.firmware_counters());
+    let truth = s.truth();
+    let bounds = Bounds {
+        max_on: ms(u64::from(caps.max_on_ms)),
+        min_cooldown: ms(u64::from(COOLDOWN_FLOOR_MS)),
+        max_channels_on: usize::from(caps.max_channels_on),
+        max_duty: 1.0,
+        heat_budget_ms: f64::from(caps.heat_budget_ms),
+        heat_tau_ms: f64::from(meshworm_sim::board::firmware_config(&scene).heat_time_constant_ms),
+    };
+    let gates = gates::check(s.gate_history(), s.now(), &bounds);
+    let virtual_time = s.now();
+    drop(s);
+    let wire_limit_c = scene.wire.as_ref().map(|w| w.max_temperature_c).unwrap();
+    let glass_c = scene.mesh_thermal.as_ref().map(|m| m.glass_transition_c);
+    let (peak_wire, peak_mesh) = (truth.wire_temperature_max_c, truth.mesh_temperature_max_c);
+    println!("fault soak summary ({scene_name}, seed {seed}):");
+    println!(
+        "  virtual time {:.2} h in {:.1} s of wall time",
+        virtual_time.as_secs_f64() / 3600.0,
+        wall.elapsed().as_secs_f64()
+    );
+    println!(
+        "  requests {} (+ {} heartbeats): {} acked, {} data replies, {} refused {:?}, {} timed out, {} interrupted by a gap, {} reconnects after an emergency stop",
+        tally.requests,
+        link.heartbeats,
+        tally.acked,
+        tally.replies,
+        tally.refusals.values().sum::<u64>(),
+        tally.refusals,
+        tally.timeouts,
+        interrupted,
+        tally.reconnects
+    );
+    println!(
+        "  faults: link {fault_stats}; brown-outs {}, server restarts {}, unplugged cuts {}, silent cuts {}",
+        injected.brownouts, injected.server_restarts, injected.unplugged_cuts, injected.silent_cuts
+    );
+    println!(
+        "  sessions ridden out: {} (Reconnected events {reconnected}, telemetry gaps marked {telemetry_gaps}, {telemetry} telemetry frames); link: {} frames sent, {} retries, {} stale replies, {} bad frames",
+        link.reconnects, link.frames_sent, link.retries, link.stale_replies, link.bad_frames
+    );
+    println!(
+        "  ledger: {} request frames reached the board, {} repeats, {} board lives; double executions {}, false duplicates {}, {} acknowledged, lost acknowledged {}",
+        report.frames_at_board,
+        report.repeats,
+        report.lives,
+        report.double_executions,
+        report.false_duplicates,
+        report.acknowledged,
+        report.lost_acknowledged
+    );
+    println!(
+        "  interlock trips {:?}, watchdog trips {}; gate history: {} pulses, longest on {:?}, shortest cool-down {:?}, most channels on {}",
+        tally.trips,
+        tally.watchdogs,
+        gates.pulses,
+        gates.longest_on,
+        gates.shortest_cooldown,
+        gates.most_channels_on
+    );
+    println!(
+        "  peak wire {peak_wire:.1} °C (limit {wire_limit_c} °C), peak mesh {peak_mesh:.1} °C (glass transition {}); damage: {:?}",
+        glass_c.map_or("not modelled".to_owned(), |g| format!("{g} °C")),
+        truth.damage
+    );
+    assert!(virtual_time >= duration);
+    assert!(
+        tally.untyped.is_empty(),
+        "seed {seed}: untyped or unexpected errors: {:?}",
+        tally.untyped
+    );
+    assert!(
+        report.problems.is_empty(),
+        "seed {seed}: {:#?}",
+        report.problems
+    );
+    assert_eq!(report.double_executions, 0, "seed {seed}");
+    assert_eq!(report.lost_acknowledged, 0, "seed {seed}");
+    assert_eq!(report.false_duplicates, 0, "seed {seed}");
+    assert!(
+        report.repeats > 0,
+        "the link produced repeats for the filter to catch"
+    );
+    assert!(report.acknowledged > 100);
+    assert_eq!(
+        report.lives,
+        injected.brownouts + injected.server_restarts + 1
+    );
+    assert!(
+        link.reconnects >= injected.brownouts + injected.server_restarts,
+        "every reset was ridden out: {} reconnects for {} resets",
+        link.reconnects,
+        injected.brownouts + injected.server_restarts
+    );
+    assert_eq!(reconnected, link.reconnects);
+    assert!(
+        gates.violations.is_empty(),
+        "seed {seed}: {:#?}",
+        gates.violations
+    );
+    assert!(
+        gates.pulses > 100,
+        "the soak drives the robot ({} pulses)",
+        gates.pulses
+    );
+    let damage: Vec<String> = truth.damage.iter().map(ToString::to_string).collect();
+    assert!(damage.is_empty(), "seed {seed}: damage: {damage:#?}");
+    assert!(
+        peak_wire.is_finite() && peak_wire <= wire_limit_c,
+        "wire {peak_wire} °C"
+    );
+    if let Some(glass) = glass_c {
+        assert!(peak_mesh < glass, "mesh {peak_mesh} °C");
+    }
+}
+
+/// The fault soak on the paper's robot (see the file docs).
+#[test]
+fn fault_soak_paper_emulator_only() {
+    fault_soak("paper", seed_or(1717));
+}
+
+/// The fault soak on the 100-segment worm (see the file docs).
+#[test]
+fn fault_soak_worm_100_emulator_only() {
+    fault_soak("worm-100", seed_or(1718));
 }
