@@ -6,8 +6,10 @@
 //! one frame. Exactly one request is in flight at a time. The client then reads frames until
 //! the reply **with the same sequence number** arrives or the per-request timeout (in the
 //! transport's time) elapses; on a timeout it resends the **same frame** (same sequence number,
-//! same CRC) up to `retries` times. That is safe: the board remembers recent `(seq, CRC)`
-//! pairs with their outcome and answers a retried frame again without executing it again.
+//! same CRC) up to `retries` times (at most [`MAX_RETRIES`]). That is safe: the board
+//! remembers its last 8 requests' `(seq, CRC)` pairs with their outcome and answers a retried
+//! frame again without executing it again, and one request in flight resent at most 7 times
+//! stays inside that window (`in flight × (retries + 1) ≤ 8`, docs/wire-format.md §8.2).
 //! Replies with any other sequence number (late answers to an earlier attempt, duplicates) are
 //! counted in [`LinkStats::stale_replies`] and dropped — they never complete or hang a call.
 //!
@@ -19,10 +21,13 @@
 //! # Board reset policy
 //!
 //! A `Booted` event in the middle of a session (or a `Nack(NoSession)`) means the board reset:
-//! its gait, subscription and lowered limits are gone. The client marks the session lost and
-//! every call returns [`Error::BoardReset`] until the application calls
-//! [`Meshworm::reconnect`]. It never re-handshakes on its own: resuming a robot that reset is
-//! the application's decision.
+//! its gait, subscription and lowered limits are gone. By default the client marks the session
+//! lost and every call returns [`Error::BoardReset`] (or [`Error::Disconnected`] for a port
+//! that went away) until the application calls [`Meshworm::reconnect`]. With the opt-in
+//! [`ReconnectPolicy`] ([`Builder::reconnect`]) it reopens and re-handshakes on its own, puts
+//! back the limits and the telemetry subscription, and tells the application with
+//! [`Event::Reconnected`] and a gap in the telemetry stream; it never restarts a gait or a
+//! pulse: resuming a robot that reset is the application's decision.
 //!
 //! # Sharing and the watchdog
 //!
@@ -1179,6 +1184,11 @@ impl<T: Transport> Meshworm<T> {
         let result = inner.handshake();
         if let Err(ConnectError::Transport(TransportError::Disconnected(why))) = &result {
             inner.session = SessionState::Disconnected(why.clone());
+        }
+        if result.is_ok() {
+            // a Hello the application asked for: its earlier limits and subscription are gone
+            // on purpose, so the reconnect policy does not put them back later
+            inner.recovery.forget_settings();
         }
         result
     }

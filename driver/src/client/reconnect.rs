@@ -34,7 +34,10 @@
 //! * `sleep` and `wait_event` carry on waiting.
 //!
 //! If the session cannot be reopened in time the call returns the original error and the
-//! session stays lost; the next call tries again. A board that answers with another protocol
+//! session stays lost; the next call tries again. While the client rides out a gap it holds
+//! its lock: other handles (the embedded-hal facades, the heartbeat thread) wait. An explicit
+//! [`Meshworm::reconnect`](crate::Meshworm::reconnect) is a fresh start: the policy forgets the
+//! limits and subscription it would have put back. A board that answers with another protocol
 //! version or schema hash is not retried: the call returns [`Error::Connect`].
 //!
 //! A link that only goes quiet (a broken wire, a silent cut) is not a loss: calls time out
@@ -205,6 +208,12 @@ pub(super) struct Recovery {
 }
 
 impl Recovery {
+    /// Forgets the settings to restore (after a `Hello` the application asked for).
+    pub(super) fn forget_settings(&mut self) {
+        self.limits = None;
+        self.subscription = None;
+    }
+
     /// Notes what a successful call set on the board.
     fn observe(&mut self, request: &Request, reply: &Uplink) {
         match (request, reply) {
