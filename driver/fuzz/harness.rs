@@ -21,33 +21,16 @@ use meshworm_driver::{
     TransportError,
 };
 use meshworm_protocol::{
-    BoardInfo, Decoder, Duty, FirmwareVersion, Limits, PROTOCOL_VERSION, Provisioning,
-    REQUEST_FRAME_MAX, Request, SCHEMA_HASH, Seq, UPLINK_FRAME_MAX, Uplink, encode_frame,
+    BoardInfo, Decoder, Duty, Provisioning, REQUEST_FRAME_MAX, Request, Seq, UPLINK_FRAME_MAX,
+    Uplink, encode_frame,
 };
 
-const LIMITS: Limits = Limits {
-    max_on_ms: 2000,
-    heat_budget_ms: u16::MAX,
-    min_cooldown_ms: 100,
-    max_channels_on: 3,
-    watchdog_ms: 1000,
-    max_duty: Duty::FULL,
-};
-
+/// The board the script plays: the protocol's sample `HelloReply` (this protocol version and
+/// schema, 8 channels) and provisioning.
 fn board_info() -> BoardInfo {
-    BoardInfo {
-        firmware_version: FirmwareVersion {
-            major: 0,
-            minor: 1,
-            patch: 0,
-        },
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-        channels: 8,
-        adc_channels: 8,
-        adc_bits: 10,
-        limits: LIMITS,
-        caps: LIMITS,
+    match meshworm_protocol::samples::uplinks()[0].1 {
+        Uplink::HelloReply(info) => info,
+        _ => unreachable!("the first sample uplink is a HelloReply"),
     }
 }
 
@@ -276,7 +259,7 @@ pub fn run(data: &[u8]) -> Result<Summary, String> {
             6 => client.get_limits().map(|_| ()),
             7 => client.pulse(1, Duration::from_millis(10), Duty::FULL),
             8 => client.boot_info().map(|_| ()),
-            9 => client.set_limits(&LIMITS).map(|_| ()),
+            9 => client.set_limits(&board_info().limits).map(|_| ()),
             10 => client
                 .request(&Request::Subscribe(meshworm_protocol::Subscription {
                     period_ms: 10,

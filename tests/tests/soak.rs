@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 
 use meshworm_driver::{
     CutMode, DEFAULT_BAUD, Error, Event, FaultConfig, FaultyLink, Meshworm, ReconnectPolicy,
-    SessionState, SimTransport, TelemetryItem,
+    SessionState, SimTransport, TelemetryItem, Transport,
 };
 use meshworm_protocol::ResetCause;
 use meshworm_protocol::{
@@ -154,7 +154,63 @@ struct Tally {
     reconnects: u64,
     trips: BTreeMap<String, u64>,
     watchdogs: u64,
+    /// Calls interrupted by a session the reconnect policy rode out.
+    interrupted: u64,
+    /// `Event::Reconnected` events.
+    reconnected: u64,
     untyped: Vec<String>,
+}
+
+/// One step of a soak: let time pass, or send one random request; tallies what came back.
+fn step<T: Transport + 'static>(
+    b: &Meshworm<T>,
+    rng: &mut ChaCha8Rng,
+    caps: &Limits,
+    tally: &mut Tally,
+) {
+    if rng.gen_bool(0.45) {
+        // let time pass: most of a soak is the robot running what it was told
+        if let Err(e) = b.sleep(ms(rng.gen_range(0..=3000))) {
+            tally.untyped.push(format!("sleep: {e}"));
+        }
+        return;
+    }
+    let request = random_request(rng, caps);
+    tally.requests += 1;
+    match b.request(&request) {
+        Ok(Uplink::Ack) => tally.acked += 1,
+        Ok(Uplink::Nack(code)) => *tally.refusals.entry(format!("{code:?}")).or_default() += 1,
+        Ok(Uplink::Refused(r)) => {
+            *tally
+                .refusals
+                .entry(format!("{:?}/{:?}", r.code, r.limit))
+                .or_default() += 1
+        }
+        Ok(_) => tally.replies += 1,
+        Err(Error::Timeout { .. }) => tally.timeouts += 1,
+        Err(Error::BoardReset { .. }) => tally.resets += 1,
+        Err(Error::Interrupted(_)) => tally.interrupted += 1,
+        Err(other) => tally.untyped.push(format!("{}: {other}", kind(&request))),
+    }
+    if matches!(request, Request::EmergencyStop) {
+        // an emergency stop latches until the next Hello
+        tally.reconnects += 1;
+        let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
+    }
+}
+
+/// Tallies the events the board sent.
+fn tally_events(tally: &mut Tally, events: Vec<Event>) {
+    for event in events {
+        match event {
+            Event::SafetyTrip(trip) => {
+                *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1
+            }
+            Event::WatchdogTripped(_) => tally.watchdogs += 1,
+            Event::Reconnected(_) => tally.reconnected += 1,
+            _ => {}
+        }
+    }
 }
 
 fn soak(t: &Target) {
@@ -174,36 +230,7 @@ fn soak(t: &Target) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut tally = Tally::default();
     while lock_sim(&sim).now() < SOAK {
-        if rng.gen_bool(0.45) {
-            // let time pass: most of a soak is the robot running what it was told
-            if let Err(e) = b.sleep(ms(rng.gen_range(0..=3000))) {
-                tally.untyped.push(format!("sleep: {e}"));
-            }
-        } else {
-            let request = random_request(&mut rng, &caps);
-            tally.requests += 1;
-            match b.request(&request) {
-                Ok(Uplink::Ack) => tally.acked += 1,
-                Ok(Uplink::Nack(code)) => {
-                    *tally.refusals.entry(format!("{code:?}")).or_default() += 1
-                }
-                Ok(Uplink::Refused(r)) => {
-                    *tally
-                        .refusals
-                        .entry(format!("{:?}/{:?}", r.code, r.limit))
-                        .or_default() += 1
-                }
-                Ok(_) => tally.replies += 1,
-                Err(Error::Timeout { .. }) => tally.timeouts += 1,
-                Err(Error::BoardReset { .. }) => tally.resets += 1,
-                Err(other) => tally.untyped.push(format!("{}: {other}", kind(&request))),
-            }
-            if matches!(request, Request::EmergencyStop) {
-                // an emergency stop latches until the next Hello
-                tally.reconnects += 1;
-                let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
-            }
-        }
+        step(b, &mut rng, &caps, &mut tally);
         // an emulator failure (physics) does not heal: stop at once with it
         assert!(
             !tally
@@ -214,15 +241,7 @@ fn soak(t: &Target) {
             lock_sim(&sim).now(),
             tally.untyped
         );
-        for event in b.take_events() {
-            match event {
-                Event::SafetyTrip(trip) => {
-                    *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1
-                }
-                Event::WatchdogTripped(_) => tally.watchdogs += 1,
-                _ => {}
-            }
-        }
+        tally_events(&mut tally, b.take_events());
         b.take_telemetry();
         if let SessionState::BoardReset(_) = b.session() {
             tally.reconnects += 1;
@@ -318,16 +337,28 @@ fn soak(t: &Target) {
         report.pulses
     );
     assert!(fault_stats.total() > 0);
+    assert_no_damage(&truth, wire_limit_c, glass_c, seed);
+}
+
+/// From the emulator's ground truth: no coil or mesh damaged, the hottest wire at or under its
+/// limit, the hottest mesh under its glass transition.
+fn assert_no_damage(
+    truth: &meshworm_sim::physics::Truth,
+    wire_limit_c: f64,
+    glass_c: Option<f64>,
+    seed: u64,
+) {
+    let (peak_wire, peak_mesh) = (truth.wire_temperature_max_c, truth.mesh_temperature_max_c);
     let damage: Vec<String> = truth.damage.iter().map(ToString::to_string).collect();
-    assert!(damage.is_empty(), "damage: {damage:#?}");
+    assert!(damage.is_empty(), "seed {seed}: damage: {damage:#?}");
     assert!(
         peak_wire.is_finite() && peak_wire <= wire_limit_c,
-        "wire reached {peak_wire} °C (damage limit {wire_limit_c} °C)"
+        "seed {seed}: wire reached {peak_wire} °C (damage limit {wire_limit_c} °C)"
     );
     if let Some(glass) = glass_c {
         assert!(
             peak_mesh < glass,
-            "mesh reached {peak_mesh} °C, glass transition {glass} °C"
+            "seed {seed}: mesh reached {peak_mesh} °C, glass transition {glass} °C"
         );
     }
 }
@@ -405,8 +436,7 @@ fn fault_soak(scene_name: &str, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut tally = Tally::default();
     let mut injected = Injected::default();
-    let (mut interrupted, mut reconnected, mut telemetry_gaps, mut telemetry) =
-        (0u64, 0u64, 0u64, 0u64);
+    let (mut telemetry_gaps, mut telemetry) = (0u64, 0u64);
     // each kind of fault at least once (at 20 %, 40 %, 60 %, 80 % of the run), then at random
     let mut next_brownout = duration.mul_f64(0.2);
     let mut next_cut = duration.mul_f64(0.4);
@@ -450,36 +480,7 @@ fn fault_soak(scene_name: &str, seed: u64) {
             injected.silent_cuts += 1;
             next_silent = now + exponential(&mut rng, mean_silent);
         }
-        if rng.gen_bool(0.45) {
-            match b.sleep(ms(rng.gen_range(0..=3000))) {
-                Ok(()) => {}
-                Err(e) => tally.untyped.push(format!("sleep: {e}")),
-            }
-        } else {
-            let request = random_request(&mut rng, &caps);
-            tally.requests += 1;
-            match b.request(&request) {
-                Ok(Uplink::Ack) => tally.acked += 1,
-                Ok(Uplink::Nack(code)) => {
-                    *tally.refusals.entry(format!("{code:?}")).or_default() += 1
-                }
-                Ok(Uplink::Refused(r)) => {
-                    *tally
-                        .refusals
-                        .entry(format!("{:?}/{:?}", r.code, r.limit))
-                        .or_default() += 1
-                }
-                Ok(_) => tally.replies += 1,
-                Err(Error::Timeout { .. }) => tally.timeouts += 1,
-                Err(Error::Interrupted(_)) => interrupted += 1,
-                Err(other) => tally.untyped.push(format!("{}: {other}", kind(&request))),
-            }
-            if matches!(request, Request::EmergencyStop) {
-                // an emergency stop latches until the next Hello
-                tally.reconnects += 1;
-                let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
-            }
-        }
+        step(&b, &mut rng, &caps, &mut tally);
         assert!(
             !tally
                 .untyped
@@ -489,16 +490,7 @@ fn fault_soak(scene_name: &str, seed: u64) {
             lock_sim(&sim).now(),
             tally.untyped
         );
-        for event in b.take_events() {
-            match event {
-                Event::SafetyTrip(trip) => {
-                    *tally.trips.entry(format!("{:?}", trip.reason)).or_default() += 1
-                }
-                Event::WatchdogTripped(_) => tally.watchdogs += 1,
-                Event::Reconnected(_) => reconnected += 1,
-                _ => {}
-            }
-        }
+        tally_events(&mut tally, b.take_events());
         for item in b.take_telemetry_marked() {
             match item {
                 TelemetryItem::Frame(_) => telemetry += 1,
@@ -551,7 +543,7 @@ fn fault_soak(scene_name: &str, seed: u64) {
         tally.refusals.values().sum::<u64>(),
         tally.refusals,
         tally.timeouts,
-        interrupted,
+        tally.interrupted,
         tally.reconnects
     );
     println!(
@@ -559,8 +551,13 @@ fn fault_soak(scene_name: &str, seed: u64) {
         injected.brownouts, injected.server_restarts, injected.unplugged_cuts, injected.silent_cuts
     );
     println!(
-        "  sessions ridden out: {} (Reconnected events {reconnected}, telemetry gaps marked {telemetry_gaps}, {telemetry} telemetry frames); link: {} frames sent, {} retries, {} stale replies, {} bad frames",
-        link.reconnects, link.frames_sent, link.retries, link.stale_replies, link.bad_frames
+        "  sessions ridden out: {} (Reconnected events {}, telemetry gaps marked {telemetry_gaps}, {telemetry} telemetry frames); link: {} frames sent, {} retries, {} stale replies, {} bad frames",
+        link.reconnects,
+        tally.reconnected,
+        link.frames_sent,
+        link.retries,
+        link.stale_replies,
+        link.bad_frames
     );
     println!(
         "  ledger: {} request frames reached the board, {} repeats, {} board lives; double executions {}, false duplicates {}, {} acknowledged, lost acknowledged {}",
@@ -615,7 +612,11 @@ fn fault_soak(scene_name: &str, seed: u64) {
         link.reconnects,
         injected.brownouts + injected.server_restarts
     );
-    assert_eq!(reconnected, link.reconnects);
+    assert_eq!(tally.reconnected, link.reconnects);
+    assert_eq!(
+        tally.resets, 0,
+        "seed {seed}: the policy rides every reset out"
+    );
     assert!(
         gates.violations.is_empty(),
         "seed {seed}: {:#?}",
@@ -626,15 +627,7 @@ fn fault_soak(scene_name: &str, seed: u64) {
         "the soak drives the robot ({} pulses)",
         gates.pulses
     );
-    let damage: Vec<String> = truth.damage.iter().map(ToString::to_string).collect();
-    assert!(damage.is_empty(), "seed {seed}: damage: {damage:#?}");
-    assert!(
-        peak_wire.is_finite() && peak_wire <= wire_limit_c,
-        "wire {peak_wire} °C"
-    );
-    if let Some(glass) = glass_c {
-        assert!(peak_mesh < glass, "mesh {peak_mesh} °C");
-    }
+    assert_no_damage(&truth, wire_limit_c, glass_c, seed);
 }
 
 /// The fault soak on the paper's robot (see the file docs).
