@@ -1003,7 +1003,7 @@ impl<T: Transport> Meshworm<T> {
         // a session ridden out meanwhile (reconnect policy) ended the closed loop
         let found = self.wait_until(deadline, &mut |e| {
             matches!(e, Event::ClosedLoopDone(d) if d.channel == channel)
-                || matches!(e, Event::Reconnected(_))
+                || matches!(e, Event::Reconnected(gap) if gap.lost_at >= start)
         })?;
         match found {
             Some(Event::ClosedLoopDone(done)) => Ok(done),

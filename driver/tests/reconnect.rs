@@ -292,3 +292,85 @@ fn the_builder_refuses_retries_past_the_duplicate_window_and_a_zero_interval() {
             .is_ok()
     );
 }
+
+/// A transport that resets its emulated board the first time its clock passes `at` (from
+/// inside the driver's own `recv`, so the reset lands inside whatever call is running then).
+struct ResetAt {
+    inner: SimTransport,
+    at: std::sync::Arc<std::sync::Mutex<Option<Duration>>>,
+}
+
+impl meshworm_driver::Transport for ResetAt {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), meshworm_driver::TransportError> {
+        self.inner.send(bytes)
+    }
+    fn recv(
+        &mut self,
+        buf: &mut [u8],
+        timeout: Duration,
+    ) -> Result<usize, meshworm_driver::TransportError> {
+        let mut at = self.at.lock().unwrap();
+        if at.is_some_and(|t| self.inner.now() >= t) {
+            *at = None;
+            lock_sim(self.inner.sim()).reset(ResetCause::BrownOut);
+        }
+        drop(at);
+        self.inner.recv(buf, timeout)
+    }
+    fn now(&self) -> Duration {
+        self.inner.now()
+    }
+    fn reopen(&mut self) -> Result<(), meshworm_driver::TransportError> {
+        self.inner.reopen()
+    }
+    fn clock(&self) -> meshworm_driver::Clock {
+        self.inner.clock()
+    }
+}
+
+/// A closed-loop pulse whose board resets while it runs returns `Interrupted` (its
+/// `ClosedLoopDone` will never come), and an older, unconsumed gap does not interrupt the next
+/// one.
+#[test]
+fn a_closed_loop_caught_in_a_gap_is_interrupted_and_an_old_gap_is_not() {
+    use meshworm_protocol::ClosedLoopPulse;
+    let (transport, sim) = SimTransport::builtin("paper", 27).unwrap();
+    let at = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let board = Meshworm::builder()
+        .transport(ResetAt {
+            inner: transport,
+            at: at.clone(),
+        })
+        .reconnect(ReconnectPolicy::default())
+        .open()
+        .unwrap();
+    // an earlier gap the application has not looked at
+    lock_sim(&sim).reset(ResetCause::BrownOut);
+    board.sleep(ms(3000)).unwrap();
+    assert_eq!(board.stats().reconnects, 1);
+    // a target the reading cannot reach: the loop runs to its time cap
+    let pulse = ClosedLoopPulse {
+        channel: 0,
+        target_counts: 1000,
+        max_on_ms: 1500,
+        duty: Duty::from_permille(150).unwrap(),
+    };
+    let done = board.closed_loop_pulse(&pulse).unwrap();
+    assert!(!done.reached, "{done:?}");
+    board.sleep(ms(3000)).unwrap(); // the coils cool
+    // now the board resets 300 ms into the loop
+    *at.lock().unwrap() = Some(board.now() + ms(300));
+    match board.closed_loop_pulse(&pulse) {
+        Err(Error::Interrupted(gap)) => {
+            assert!(matches!(gap.cause, GapCause::BoardReset(_)), "{gap:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        board
+            .take_events()
+            .iter()
+            .any(|e| matches!(e, Event::Reconnected(_))),
+        "the application sees the gap too"
+    );
+}
