@@ -67,7 +67,7 @@ impl Error {
     ///
     /// ```
     /// use meshworm_driver::Error;
-    /// use meshworm_protocol::{ErrorCode, LimitKind, Refusal};
+    /// use meshworm_driver::protocol::{ErrorCode, LimitKind, Refusal};
     /// assert_eq!(Error::Refused(ErrorCode::Busy).refusal_code(), Some(ErrorCode::Busy));
     /// let cooling = Refusal {
     ///     code: ErrorCode::CoolingDown,

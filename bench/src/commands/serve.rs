@@ -17,9 +17,21 @@ pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
     if ctx.global.port.is_some() {
         bail!("`serve` serves the emulator; it takes --sim [SCENE|FILE], not --port");
     }
-    let scene = target::load_scene(ctx.global.sim.as_deref(), "paper")?;
+    let loaded = target::load_scene(ctx.global.sim.as_deref(), "paper")?;
+    crate::output::provenance::record_target(crate::output::provenance::scene_record(
+        &loaded.scene,
+        &loaded.origin,
+        &[],
+        ctx.global.seed,
+    ));
+    let scene = loaded.scene;
     let duration = match args.for_s {
-        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        // --for-s is wall time; the server counts virtual time, `speed` × faster.
+        Some(s) if s.is_finite() && s > 0.0 => {
+            Some(Duration::try_from_secs_f64(s * args.speed).map_err(|_| {
+                crate::usage::usage(format!("--for-s {s} × --speed {} is too long", args.speed))
+            })?)
+        }
         Some(s) => bail!("--for-s must be a number of seconds > 0, got {s}"),
         None => None,
     };
@@ -30,6 +42,26 @@ pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
         duration,
     };
     let mut server = PtyServer::open(&scene, &options).context("cannot start the PTY server")?;
+    if let Some(path) = &args.camera {
+        let spec = meshworm_sim::camera::CameraSpec::default();
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let source = format!(
+            "meshworm-bench serve emulated camera, scene {}, seed {}",
+            scene.name, ctx.global.seed
+        );
+        let mut track =
+            meshworm_sim::camera::TrackWriter::new(std::io::BufWriter::new(file), spec, source);
+        server
+            .attach_camera(
+                spec,
+                Box::new(move |frame| {
+                    track.write(frame)?;
+                    track.flush()
+                }),
+            )
+            .context("cannot attach the camera")?;
+    }
     if ctx.out.is_json() {
         ctx.out
             .json(&json!({ "pty": server.path(), "scene": scene.name }))?;

@@ -2,7 +2,12 @@
 //! CSV files and PNG/SVG plots in the output directory, progress bars on stderr.
 
 pub mod csv;
+pub mod figures;
+pub mod fit;
 pub mod plot;
+pub mod provenance;
+pub mod replay;
+pub mod report;
 pub mod table;
 
 use std::io::IsTerminal;
@@ -14,7 +19,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 pub use self::csv::Csv;
-pub use self::plot::{Chart, Series};
+pub use self::plot::{Chart, Figure, Series};
 pub use self::table::Table;
 
 /// Prints a line on stdout; a closed pipe (`| head`) is not an error worth a panic.
@@ -30,17 +35,41 @@ pub struct Output {
     json: bool,
     quiet: bool,
     written: Mutex<Vec<PathBuf>>,
+    figures: Mutex<Vec<serde_json::Value>>,
+    run: provenance::Run,
 }
 
 impl Output {
-    /// Reports to stdout and files under `dir`.
-    pub fn new(dir: PathBuf, json: bool, quiet: bool) -> Output {
+    /// Reports to stdout and files under `dir`, for `run`.
+    pub fn new(dir: PathBuf, json: bool, quiet: bool, run: provenance::Run) -> Output {
         Output {
             dir,
             json,
             quiet,
             written: Mutex::new(Vec::new()),
+            figures: Mutex::new(Vec::new()),
+            run,
         }
+    }
+
+    /// The run's provenance.
+    pub fn run(&self) -> &provenance::Run {
+        &self.run
+    }
+
+    /// The provenance object as it stands (status "ok": the result is being reported).
+    pub fn provenance(&self) -> serde_json::Value {
+        self.run
+            .to_json(provenance::Status::Ok, None, &self.written())
+    }
+
+    /// Writes `run.json` with the run's outcome.
+    pub fn write_run_json(
+        &self,
+        status: provenance::Status,
+        error: Option<&str>,
+    ) -> Result<PathBuf> {
+        self.run.write(&self.dir, status, error, &self.written())
     }
 
     /// The output directory.
@@ -72,11 +101,16 @@ impl Output {
         }
     }
 
-    /// Prints the JSON result on stdout (only with `--json`).
+    /// Prints the JSON result on stdout (only with `--json`), with the run's provenance under
+    /// `"provenance"`.
     pub fn json(&self, value: &serde_json::Value) -> Result<()> {
         if self.json {
+            let mut value = value.clone();
+            if let Some(object) = value.as_object_mut() {
+                object.insert("provenance".to_string(), self.provenance());
+            }
             let text =
-                serde_json::to_string_pretty(value).context("cannot encode the JSON result")?;
+                serde_json::to_string_pretty(&value).context("cannot encode the JSON result")?;
             print_line(&text);
         }
         Ok(())
@@ -89,17 +123,57 @@ impl Output {
         Ok(path)
     }
 
-    /// Writes `stem.png` and `stem.svg` in the output directory.
+    /// Writes `stem.png` and `stem.svg` in the output directory (panels in one column).
     pub fn plot(&self, stem: &str, panels: &[Chart]) -> Result<()> {
-        let paths = plot::save(&self.dir, stem, panels)?;
+        self.figure(stem, &Figure::column(panels.to_vec()))
+    }
+
+    /// Writes `figure` as `stem.png` and `stem.svg`, and its measurements into
+    /// `figures.json` (every figure of the run: series drawn, pixels each left visible, tick
+    /// labels and whether they fit).
+    pub fn figure(&self, stem: &str, figure: &Figure) -> Result<()> {
+        let (paths, facts) = plot::save_figure(&self.dir, stem, figure)?;
         self.files().extend(paths);
+        let manifest = {
+            let mut figures = self
+                .figures
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            figures.retain(|f| f["stem"] != stem);
+            figures.push(facts);
+            serde_json::json!({ "figures": *figures })
+        };
+        let path = self.dir.join("figures.json");
+        let text = serde_json::to_string_pretty(&manifest).context("cannot encode figures.json")?;
+        std::fs::write(&path, text + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let mut files = self.files();
+        if !files.contains(&path) {
+            files.push(path);
+        }
         Ok(())
+    }
+
+    /// The measurements of every figure written so far (see [`Output::figure`]).
+    pub fn figures(&self) -> Vec<serde_json::Value> {
+        self.figures
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
     }
 
     fn files(&self) -> std::sync::MutexGuard<'_, Vec<PathBuf>> {
         self.written
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Records a file written into the output directory by other means.
+    pub fn add_file(&self, path: PathBuf) {
+        let mut files = self.files();
+        if !files.contains(&path) {
+            files.push(path);
+        }
     }
 
     /// Every file written so far.
