@@ -15,6 +15,15 @@
 //! restart inside the cool-down, no heat account past its cap, and every coil's thermal bounds
 //! (`Firmware::thermal_bounds_c`, the provisioned model) within the provisioned wire and mesh
 //! limits less the margin (the board powers on cold, so they hold at every instant).
+//!
+//! Work per input is bounded so that the fuzzer spends its time on new inputs rather than on
+//! simulating hours (unbounded, a 200-byte input covered minutes of 1 ms polls and took a
+//! second): an input stops after [`MAX_VIRTUAL_MS`] of virtual time or [`MAX_POLLS`]
+//! deadline polls, whichever comes first, and always at a step boundary (never skipping a
+//! deadline). Two minutes is far beyond every time constant of the firmware (the 1 s wire and
+//! heat-account constants, the 3 s mesh constant, the watchdog, cool-downs, a gait cycle); the
+//! poll budget only shortens inputs that poll very often (a 1 ms telemetry subscription polls
+//! every millisecond: 0.3 s of it; pulses and gaits poll a few times each).
 #![no_main]
 
 use std::cell::RefCell;
@@ -30,6 +39,12 @@ use meshworm_protocol::{
 };
 
 const N: usize = 8;
+
+/// Virtual time one input may cover (2 minutes: 120 wire and 40 mesh time constants).
+const MAX_VIRTUAL_MS: u32 = 120_000;
+
+/// Deadline polls (each followed by the full interlock check) one input may cause.
+const MAX_POLLS: u32 = 300;
 
 #[derive(Default)]
 struct Hw {
@@ -88,7 +103,21 @@ struct Checker {
     seen: usize,
     on_since: [Option<u32>; N],
     last_off: [Option<u32>; N],
+    /// Channels whose heat and thermal bounds are checked at every step: those on, or off for
+    /// less than [`SETTLED_MS`]. A channel never switched on is as the board powered on (cold,
+    /// heat account empty), and one off for 30 s (10 mesh and 30 wire time constants) has
+    /// cooled past every peak of its bounds, which only fall from then on: they are checked at
+    /// power-on and again at the end of the input instead (they are most of the harness's
+    /// cost).
+    ever_on: [bool; N],
+    /// Check every channel (at power-on and at the end of an input).
+    final_check: bool,
+    /// The limits of the last check (the end-of-input check repeats it with them).
+    last_limits: Option<Limits>,
 }
+
+/// Off this long, a channel's thermal bounds are past their peaks (see [`Checker::ever_on`]).
+const SETTLED_MS: u32 = 30_000;
 
 fn loosest(a: Limits, b: Limits) -> Limits {
     Limits {
@@ -104,6 +133,7 @@ fn loosest(a: Limits, b: Limits) -> Limits {
 impl Checker {
     /// `limits`: the loosest limits in force during the step just taken.
     fn check(&mut self, fw: &Firmware<Gate, Adc, N>, hw: &Shared, limits: Limits, caps: Limits) {
+        self.last_limits = Some(limits);
         let hw = hw.borrow();
         for &(tick, channel, on) in &hw.changes[self.seen..] {
             if on {
@@ -115,6 +145,7 @@ impl Checker {
                     );
                 }
                 self.on_since[channel] = Some(tick);
+                self.ever_on[channel] = true;
             } else {
                 let start = self.on_since[channel].take().expect("off edge without on");
                 assert!(
@@ -133,6 +164,11 @@ impl Checker {
                     now - since <= u32::from(limits.max_on_ms),
                     "channel {channel} still on after max_on"
                 );
+            }
+            let settled = self.on_since[channel].is_none()
+                && self.last_off[channel].is_none_or(|off| now - off >= SETTLED_MS);
+            if !self.ever_on[channel] || (settled && !self.final_check) {
+                continue;
             }
             let heat = fw
                 .heat_account_ms(channel as u8, Millis(now))
@@ -258,11 +294,22 @@ fuzz_target!(|data: &[u8]| {
         seen: 0,
         on_since: [None; N],
         last_off: [None; N],
+        ever_on: [true; N],
+        final_check: true,
+        last_limits: None,
     };
+    // every channel at power-on, then only those switched on since
+    checker.check(&fw, &hw, fw.limits(), config.caps);
+    checker.ever_on = [false; N];
+    checker.final_check = false;
     let mut now = 0u32;
     let mut bytes = data.iter().copied();
     let mut sink = [0u8; 64];
-    while let (Some(dt), Some(kind)) = (bytes.next(), bytes.next()) {
+    let mut polls = 0u32;
+    'ops: while let (Some(dt), Some(kind)) = (bytes.next(), bytes.next()) {
+        if now >= MAX_VIRTUAL_MS || polls >= MAX_POLLS {
+            break;
+        }
         let dt = match dt >> 6 {
             0 => 0,
             1 => u32::from(dt & 0x3F),
@@ -275,6 +322,11 @@ fuzz_target!(|data: &[u8]| {
             if deadline.offset_from(Millis(target)) > 0 || deadline.offset_from(Millis(now)) <= 0 {
                 break;
             }
+            if polls >= MAX_POLLS {
+                // stop here: going on would skip this deadline
+                break 'ops;
+            }
+            polls += 1;
             let before = fw.limits();
             hw.borrow_mut().now = deadline.0;
             fw.poll(deadline);
@@ -333,6 +385,10 @@ fuzz_target!(|data: &[u8]| {
             while fw.transmit(&mut sink) > 0 {}
         }
     }
+    // every channel again at the end, at the instant of the last check
+    checker.final_check = true;
+    let limits = checker.last_limits.unwrap_or(config.caps);
+    checker.check(&fw, &hw, limits, config.caps);
     if std::env::var_os("FIRMWARE_FUZZ_STATS").is_some() {
         let c = fw.counters();
         eprintln!(
