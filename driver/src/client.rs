@@ -56,7 +56,7 @@ use crate::error::{ConnectError, Error, ProtocolError};
 use crate::serial::{DEFAULT_BAUD, SerialTransport};
 use crate::transport::{Clock, Transport, TransportError};
 
-mod reconnect;
+pub mod reconnect;
 pub use reconnect::{Gap, GapCause, ReconnectPolicy, TelemetryItem};
 
 /// Default time to wait for one reply (transport time).

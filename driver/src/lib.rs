@@ -58,6 +58,7 @@ mod sim;
 pub mod tap;
 mod transport;
 
+pub use client::reconnect;
 pub use client::{
     Builder, DEFAULT_EVENT_CAPACITY, DEFAULT_RETRIES, DEFAULT_TELEMETRY_CAPACITY, DEFAULT_TIMEOUT,
     Event, Gap, GapCause, LinkStats, MAX_RETRIES, Meshworm, ReconnectPolicy, SessionState,
