@@ -86,3 +86,24 @@ fn paper_is_deterministic_for_a_seed() {
     }
     assert_eq!(first["cycles"], 4);
 }
+
+/// The long-wave row never calls a worm that does not move forward "below the short wave":
+/// the text agrees with the sign of the JSON's `speed_long_wave_mm_s` (same seed, same run).
+#[test]
+fn the_long_wave_row_says_when_the_worm_does_not_walk_forward() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["paper", "--cycles", "4", "--iterations", "3"];
+    let v = json(dir.path(), &args);
+    let speed = num(&v, "speed_long_wave_mm_s");
+    let out = support::bench(dir.path()).args(args).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("measured speed, long wave"))
+        .unwrap_or_else(|| panic!("no long-wave row in\n{text}"));
+    assert_eq!(
+        row.contains("does NOT walk forward"),
+        speed <= 0.0,
+        "long wave {speed} mm/s: {row}"
+    );
+}

@@ -377,7 +377,15 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             format!(
                 "{} ({})",
                 num(long.speed_measured_mm_s, 2),
-                if long_slower { "below" } else { "NOT below" }
+                // The paper's robot walked forward in this mode: a speed ≤ 0 is a miss, not
+                // "below the short wave".
+                if long.speed_measured_mm_s <= 0.0 {
+                    "does NOT walk forward"
+                } else if long_slower {
+                    "below"
+                } else {
+                    "NOT below"
+                }
             )
         } else {
             tracked(f64::NAN, 2)
