@@ -244,6 +244,42 @@ impl<const CAP: usize> Decoder<CAP> {
         }
         Some(decode_content(&mut self.buf[..len]))
     }
+
+    /// Feeds bytes from `bytes` until a frame ends (or `bytes` runs out). Returns what
+    /// [`push`](Self::push) returned for the frame's delimiter (`None` if no frame ended) and
+    /// the bytes not yet fed, to feed next: a UART's or a USB packet's whole buffer at once,
+    /// byte for byte the same as calling `push` on each. Never panics, whatever the input.
+    ///
+    /// ```
+    /// use meshworm_protocol::{encode_frame, Decoder, Request, REQUEST_FRAME_MAX};
+    /// let mut wire = [0u8; 2 * REQUEST_FRAME_MAX];
+    /// let n = encode_frame(1, &Request::Heartbeat, &mut wire).unwrap();
+    /// let m = encode_frame(2, &Request::GetCounters, &mut wire[n..]).unwrap();
+    /// let mut decoder: Decoder<REQUEST_FRAME_MAX> = Decoder::new();
+    /// let mut rest = &wire[..n + m];
+    /// let mut seqs = Vec::new();
+    /// while !rest.is_empty() {
+    ///     let (frame, more) = decoder.push_slice::<Request>(rest);
+    ///     rest = more;
+    ///     if let Some(Ok(envelope)) = frame {
+    ///         seqs.push(envelope.seq);
+    ///     }
+    /// }
+    /// assert_eq!(seqs, [1, 2]);
+    /// ```
+    pub fn push_slice<'a, T: DeserializeOwned>(
+        &mut self,
+        bytes: &'a [u8],
+    ) -> (Option<Result<Envelope<T>, FrameError>>, &'a [u8]) {
+        let mut rest = bytes;
+        while let Some((&byte, more)) = rest.split_first() {
+            rest = more;
+            if let Some(frame) = self.push(byte) {
+                return (Some(frame), rest);
+            }
+        }
+        (None, rest)
+    }
 }
 
 /// Decodes the COBS-encoded bytes of one frame (without its delimiter) in place.

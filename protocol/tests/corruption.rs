@@ -229,6 +229,41 @@ proptest! {
         }
     }
 
+    /// `push_slice` over any chunking of a stream gives what `push` gives byte by byte.
+    #[test]
+    fn push_slice_in_any_chunks_equals_push_byte_by_byte(
+        pieces in prop::collection::vec(piece(), 1..8),
+        cuts in prop::collection::vec(1usize..40, 1..16),
+    ) {
+        let mut stream = Vec::new();
+        for piece in &pieces {
+            stream.extend(&piece.garbage);
+            if piece.delimiter {
+                stream.push(0x00);
+            }
+            stream.extend(frame(piece.seq, &piece.body));
+        }
+        let bytewise = decode_uplinks(&stream);
+        let mut decoder: Decoder<UPLINK_FRAME_MAX> = Decoder::new();
+        let mut sliced = Vec::new();
+        let mut at = 0;
+        for cut in cuts.iter().cycle() {
+            if at >= stream.len() {
+                break;
+            }
+            let end = (at + cut).min(stream.len());
+            let mut rest = &stream[at..end];
+            while !rest.is_empty() {
+                let (frame, more) = decoder.push_slice::<Uplink>(rest);
+                prop_assert!(more.len() < rest.len(), "push_slice consumed nothing");
+                rest = more;
+                sliced.extend(frame);
+            }
+            at = end;
+        }
+        prop_assert_eq!(sliced, bytewise);
+    }
+
     #[test]
     fn arbitrary_bytes_never_panic_the_request_decoder(
         bytes in prop::collection::vec(prop_oneof![any::<u8>(), 0u8..4], 0..256),
