@@ -225,6 +225,28 @@ impl PtyServer {
         Ok(())
     }
 
+    /// Films the served board with `spec` and writes its track (the `meshworm-track` CSV
+    /// of [`crate::camera::TrackWriter`], headed by `source`) to `out`, flushed frame by frame
+    /// so a killed server leaves every frame it filmed.
+    ///
+    /// # Errors
+    /// [`ServeError::BadCamera`] for a camera spec that cannot film.
+    pub fn attach_camera_track<W: Write + Send + 'static>(
+        &mut self,
+        spec: CameraSpec,
+        out: W,
+        source: impl Into<String>,
+    ) -> Result<(), ServeError> {
+        let mut track = crate::camera::TrackWriter::new(out, spec, source);
+        self.attach_camera(
+            spec,
+            Box::new(move |frame| {
+                track.write(frame)?;
+                track.flush()
+            }),
+        )
+    }
+
     fn film(&mut self) -> Result<(), ServeError> {
         if let Some(sink) = self.camera.as_mut() {
             let frames = lock_sim(&self.sim).take_camera_frames();

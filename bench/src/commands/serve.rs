@@ -50,16 +50,8 @@ pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
             "meshworm-bench serve emulated camera, scene {}, seed {}",
             scene.name, ctx.global.seed
         );
-        let mut track =
-            meshworm_sim::camera::TrackWriter::new(std::io::BufWriter::new(file), spec, source);
         server
-            .attach_camera(
-                spec,
-                Box::new(move |frame| {
-                    track.write(frame)?;
-                    track.flush()
-                }),
-            )
+            .attach_camera_track(spec, std::io::BufWriter::new(file), source)
             .context("cannot attach the camera")?;
     }
     if ctx.out.is_json() {

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
-use meshworm_sim::camera::{CameraSpec, TrackWriter};
+use meshworm_sim::camera::CameraSpec;
 use meshworm_sim::host::{GaitKind, measure_rtf, run_gait};
 use meshworm_sim::scene::Scene;
 use meshworm_sim::serve::{PtyServer, ServeOptions, load_scene};
@@ -192,15 +192,8 @@ fn run(command: Command) -> Result<(), Failure> {
                     "meshworm-sim emulated camera, scene {}, seed {seed}",
                     scene.name
                 );
-                let mut track = TrackWriter::new(std::io::BufWriter::new(file), spec, source);
                 server
-                    .attach_camera(
-                        spec,
-                        Box::new(move |frame| {
-                            track.write(frame)?;
-                            track.flush()
-                        }),
-                    )
+                    .attach_camera_track(spec, std::io::BufWriter::new(file), source)
                     .map_err(|e| e.to_string())?;
             }
             let stop = Arc::new(AtomicBool::new(false));

@@ -238,6 +238,33 @@ pub fn dense<const N: usize>(
     remainders: &[[f64; N]; 2],
     theta: f64,
 ) -> [f64; N] {
+    let DensePoint { th, t, c3, c4, .. } = dense_point(jac, h, remainders, theta);
+    let p1 = apply(&t.phi[1], f0);
+    let p3 = apply(&t.phi[3], &c3);
+    let p4 = apply(&t.phi[4], &c4);
+    let mut y = *y0;
+    for i in 0..N {
+        y[i] += th * h * (p1[i] + p3[i] + p4[i]);
+    }
+    y
+}
+
+/// What the continuous extension of an exprb43 step needs at `θ`: θ clamped to [0, 1],
+/// `Z = θ·h·J`, its φ-table and the stage combinations `c₃`, `c₄` of the remainders.
+struct DensePoint<const N: usize> {
+    th: f64,
+    z: [[f64; N]; N],
+    t: PhiTable<N>,
+    c3: [f64; N],
+    c4: [f64; N],
+}
+
+fn dense_point<const N: usize>(
+    jac: &[[f64; N]; N],
+    h: f64,
+    remainders: &[[f64; N]; 2],
+    theta: f64,
+) -> DensePoint<N> {
     let th = theta.clamp(0.0, 1.0);
     let mut z = *jac;
     for row in z.iter_mut() {
@@ -249,14 +276,7 @@ pub fn dense<const N: usize>(
     let [d2, d3] = remainders;
     let c3 = lin(16.0 * th * th, d2, -2.0 * th * th, d3);
     let c4 = lin(-48.0 * th * th * th, d2, 12.0 * th * th * th, d3);
-    let p1 = apply(&t.phi[1], f0);
-    let p3 = apply(&t.phi[3], &c3);
-    let p4 = apply(&t.phi[4], &c4);
-    let mut y = *y0;
-    for i in 0..N {
-        y[i] += th * h * (p1[i] + p3[i] + p4[i]);
-    }
-    y
+    DensePoint { th, z, t, c3, c4 }
 }
 
 /// The lag along the continuous extension of an exprb43 step at `θ` (see [`dense`]).
@@ -271,17 +291,7 @@ pub fn dense_lag<const N: usize>(
     remainders: &[[f64; N]; 2],
     theta: f64,
 ) -> f64 {
-    let th = theta.clamp(0.0, 1.0);
-    let mut z = *jac;
-    for row in z.iter_mut() {
-        for v in row.iter_mut() {
-            *v *= th * h;
-        }
-    }
-    let t: PhiTable<N> = phi_table(&z);
-    let [d2, d3] = remainders;
-    let c3 = lin(16.0 * th * th, d2, -2.0 * th * th, d3);
-    let c4 = lin(-48.0 * th * th * th, d2, 12.0 * th * th * th, d3);
+    let DensePoint { th, z, t, c3, c4 } = dense_point(jac, h, remainders, theta);
     lag_step(lag, l0, y0, f0, &z, &t, h, th, &c3, &c4).0
 }
 

@@ -209,17 +209,7 @@ fn combine<const N: usize>(z: &[[f64; N]; N], a: f64, b: f64) -> [[f64; N]; N] {
 /// trace `tr` and determinant `det`.
 fn coefficients_2x2(tr: f64, det: f64) -> [(f64, f64); PHI_MAX + 1] {
     let half = 0.5 * tr;
-    let disc = half * half - det;
-    let (l1, l2) = if disc >= 0.0 {
-        let s = disc.sqrt();
-        // the larger-magnitude root first, the other from the product (no cancellation)
-        let big = if half >= 0.0 { half + s } else { half - s };
-        let small = if big != 0.0 { det / big } else { 0.0 };
-        (C::real(big), C::real(small))
-    } else {
-        let s = (-disc).sqrt();
-        (C { re: half, im: s }, C { re: half, im: -s })
-    };
+    let (l1, l2) = eigenvalues_2x2(tr, det);
     let scale = 1.0_f64.max(l1.abs()).max(l2.abs());
     let gap = l1.sub(l2);
     let mut out = [(0.0, 0.0); PHI_MAX + 1];
@@ -401,6 +391,7 @@ fn eigenvalues_2x2(tr: f64, det: f64) -> (C, C) {
     let disc = half * half - det;
     if disc >= 0.0 {
         let s = disc.sqrt();
+        // the larger-magnitude root first, the other from the product (no cancellation)
         let big = if half >= 0.0 { half + s } else { half - s };
         let small = if big != 0.0 { det / big } else { 0.0 };
         (C::real(big), C::real(small))
