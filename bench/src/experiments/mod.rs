@@ -16,6 +16,7 @@ pub mod accuracy;
 pub mod clock_map;
 pub mod covariance;
 pub mod fit;
+pub mod gait;
 pub mod num;
 pub mod peer;
 pub mod replay;

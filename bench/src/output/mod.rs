@@ -4,6 +4,7 @@
 pub mod csv;
 pub mod figures;
 pub mod fit;
+pub mod gait;
 pub mod partial;
 pub mod plot;
 pub mod provenance;
