@@ -34,6 +34,48 @@ use crate::message::{Request, Seq, Uplink};
 /// ```
 pub const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_3740);
 
+/// A [`CRC16`] computed as bytes arrive, one call per byte or slice: after feeding the bytes
+/// `b`, [`value`](Self::value) is `CRC16.checksum(b)`. The board fingerprints each raw frame
+/// this way for its duplicate filter, with the wire's one CRC.
+///
+/// ```
+/// use meshworm_protocol::{CRC16, RunningCrc};
+/// let crc = b"123456789".iter().fold(RunningCrc::new(), |c, &b| c.update(&[b]));
+/// assert_eq!(crc.value(), CRC16.checksum(b"123456789"));
+/// assert_eq!(RunningCrc::new().update(b"1234").update(b"56789").value(), 0x29B1);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunningCrc(u16);
+
+impl RunningCrc {
+    /// The CRC of no bytes yet.
+    #[must_use]
+    pub const fn new() -> RunningCrc {
+        RunningCrc(CRC16.checksum(&[]))
+    }
+
+    /// The CRC with `bytes` appended. (CRC-16/IBM-3740 is unreflected with no final xor, so
+    /// its register is its value and a digest can resume from it.)
+    #[must_use]
+    pub const fn update(self, bytes: &[u8]) -> RunningCrc {
+        let mut digest = CRC16.digest_with_initial(self.0);
+        digest.update(bytes);
+        RunningCrc(digest.finalize())
+    }
+
+    /// The CRC of the bytes fed so far.
+    #[must_use]
+    pub const fn value(self) -> u16 {
+        self.0
+    }
+}
+
+impl Default for RunningCrc {
+    fn default() -> RunningCrc {
+        RunningCrc::new()
+    }
+}
+
 /// Bytes of CRC at the end of the unencoded frame.
 pub const CRC_LEN: usize = 2;
 

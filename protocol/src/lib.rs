@@ -50,8 +50,8 @@ pub mod samples;
 pub mod version;
 
 pub use frame::{
-    CRC16, Decoder, EncodeError, Envelope, FrameError, REQUEST_FRAME_MAX, UPLINK_FRAME_MAX,
-    encode_frame,
+    CRC16, Decoder, EncodeError, Envelope, FrameError, REQUEST_FRAME_MAX, RunningCrc,
+    UPLINK_FRAME_MAX, encode_frame,
 };
 pub use message::*;
 pub use postcard::experimental::max_size::MaxSize;

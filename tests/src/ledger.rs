@@ -267,29 +267,23 @@ impl Ledger {
     }
 }
 
-/// The CRC the board's duplicate filter computes over a frame's raw bytes.
-struct RawCrc(u16);
+/// The CRC the board's duplicate filter computes over a frame's raw bytes (the protocol's
+/// [`RunningCrc`](meshworm_protocol::RunningCrc), as the firmware uses it).
+struct RawCrc(meshworm_protocol::RunningCrc);
 
 impl RawCrc {
     const fn new() -> RawCrc {
-        RawCrc(0xFFFF)
+        RawCrc(meshworm_protocol::RunningCrc::new())
     }
 
     /// Feeds one byte; at a delimiter returns the frame's CRC and starts again.
     fn push(&mut self, byte: u8) -> Option<u16> {
         if byte == 0 {
-            return Some(std::mem::replace(&mut self.0, 0xFFFF));
+            return Some(
+                std::mem::replace(&mut self.0, meshworm_protocol::RunningCrc::new()).value(),
+            );
         }
-        // CRC-16/IBM-3740, bit by bit (docs/wire-format.md §6)
-        let mut crc = self.0 ^ (u16::from(byte) << 8);
-        for _ in 0..8 {
-            crc = if crc & 0x8000 != 0 {
-                (crc << 1) ^ 0x1021
-            } else {
-                crc << 1
-            };
-        }
-        self.0 = crc;
+        self.0 = self.0.update(&[byte]);
         None
     }
 }

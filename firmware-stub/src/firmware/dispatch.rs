@@ -15,24 +15,6 @@ use crate::duplicates::{DuplicateFilter, Outcome};
 use crate::hal::HallAdc;
 use crate::time::Millis;
 
-/// Running CRC-16/CCITT (poly 0x1021) of a frame's raw bytes, the duplicate filter's
-/// fingerprint of "same frame content".
-pub(super) const fn crc_update(crc: u16, byte: u8) -> u16 {
-    let mut crc = crc ^ ((byte as u16) << 8);
-    let mut bit = 0;
-    while bit < 8 {
-        crc = if crc & 0x8000 != 0 {
-            (crc << 1) ^ 0x1021
-        } else {
-            crc << 1
-        };
-        bit += 1;
-    }
-    crc
-}
-
-pub(super) const CRC_INIT: u16 = 0xFFFF;
-
 impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     pub(super) fn reply(&mut self, seq: Seq, body: &Uplink) {
         let mut frame = [0u8; UPLINK_FRAME_MAX];

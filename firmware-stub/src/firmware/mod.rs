@@ -11,7 +11,7 @@ mod telemetry;
 use embedded_hal::pwm::SetDutyCycle;
 use meshworm_protocol::{
     BoardInfo, Boot, BootInfo, Counters, Decoder, Duty, GaitPhase, Limits, PROTOCOL_VERSION,
-    REQUEST_FRAME_MAX, Request, ResetCause, SCHEMA_HASH, Uplink,
+    REQUEST_FRAME_MAX, Request, ResetCause, RunningCrc, SCHEMA_HASH, Uplink,
 };
 
 use crate::config::{Config, clamp};
@@ -24,7 +24,6 @@ use crate::tx::TxQueue;
 
 use channel::{Channel, HeatModel};
 use closed_loop::ClosedLoopRun;
-use dispatch::{CRC_INIT, crc_update};
 use gait::GaitRun;
 use telemetry::TelemetryRun;
 
@@ -53,7 +52,8 @@ struct State<const N: usize> {
     watchdog_fired: bool,
     watchdog_at: Millis,
     now: Millis,
-    rx_crc: u16,
+    /// Fingerprint of the raw bytes of the frame being received (for the duplicate filter).
+    rx_crc: RunningCrc,
     event_seq: u16,
     session: bool,
     estop: bool,
@@ -221,7 +221,7 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
                 watchdog_fired: false,
                 watchdog_at: now,
                 now,
-                rx_crc: CRC_INIT,
+                rx_crc: RunningCrc::new(),
                 event_seq: 0,
                 session: false,
                 estop: false,
@@ -248,13 +248,13 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
         for &byte in bytes {
             let crc = self.state.rx_crc;
             self.state.rx_crc = if byte == 0 {
-                CRC_INIT
+                RunningCrc::new()
             } else {
-                crc_update(crc, byte)
+                crc.update(&[byte])
             };
             match self.state.rx.push::<Request>(byte) {
                 None => {}
-                Some(Ok(envelope)) => self.handle_frame(now, envelope, crc),
+                Some(Ok(envelope)) => self.handle_frame(now, envelope, crc.value()),
                 Some(Err(error)) => self.bad_frame(error),
             }
         }
