@@ -168,7 +168,9 @@ pub mod duplicates;
 mod firmware;
 pub mod gait;
 pub mod hal;
-pub mod heat;
+/// The heat account (the protocol's [`heat`](meshworm_protocol::heat): the law shared by the
+/// board, which keeps it, and hosts, which plan within the budget).
+pub use meshworm_protocol::heat;
 pub mod thermal;
 pub mod time;
 pub mod tx;

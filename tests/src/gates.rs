@@ -213,25 +213,28 @@ pub fn check(edges: &[GateEdge], end: Duration, bounds: &Bounds) -> Report {
     report
 }
 
-/// Highest value of the leaky heat account (`dh/dt = duty − h/τ`, in ms; linear in duty like the
-/// firmware's default `HeatLaw::Linear`: PWM on a current-regulated supply) over all channels.
+/// Highest value of the board's heat account (the protocol's `heat` law the firmware keeps,
+/// linear in duty like its default `HeatLaw::Linear`: PWM on a current-regulated supply), in
+/// full-duty-equivalent ms, over all channels, from the gate edges seen.
 pub fn peak_heat(spans: &[Span], end: Duration, tau_ms: f64) -> f64 {
-    let mut heat: Vec<(f64, Duration)> = Vec::new(); // (account at instant, instant)
-    let mut peak = 0.0f64;
+    use meshworm_protocol::heat::{HEAT_ONE_MS, heat_after};
+    // the board's own law (the protocol's `heat`), on whole device milliseconds
+    let ms = |d: Duration| u32::try_from(d.as_millis()).unwrap_or(u32::MAX);
+    let tau = tau_ms.round().clamp(1.0, f64::from(u16::MAX)) as u16;
+    let mut heat: Vec<(u32, Duration)> = Vec::new(); // (account at instant, instant)
+    let mut peak = 0u32;
     for span in spans {
         if heat.len() <= span.channel {
-            heat.resize(span.channel + 1, (0.0, Duration::ZERO));
+            heat.resize(span.channel + 1, (0, Duration::ZERO));
         }
         let (h, at) = heat[span.channel];
-        let idle = span.on.saturating_sub(at).as_secs_f64() * 1000.0;
-        let h_on = h * (-idle / tau_ms).exp();
-        let on_ms = span.length(end).as_secs_f64() * 1000.0;
-        let drive = span.duty * tau_ms;
-        let h_off = drive + (h_on - drive) * (-on_ms / tau_ms).exp();
+        let h_on = heat_after(h, 0, ms(span.on.saturating_sub(at)), tau);
+        let rate = (span.duty.clamp(0.0, 1.0) * 1000.0).round() as u16;
+        let h_off = heat_after(h_on, rate, ms(span.length(end)), tau);
         peak = peak.max(h_off);
         heat[span.channel] = (h_off, span.off.unwrap_or(end));
     }
-    peak
+    f64::from(peak) / f64::from(HEAT_ONE_MS)
 }
 
 #[cfg(test)]
@@ -295,9 +298,9 @@ mod tests {
 
     #[test]
     fn heat_account_matches_closed_form() {
-        // 200 ms at full duty from zero: τ(1 − e^{−0.2}) ≈ 181.3 ms
+        // 200 ms at full duty from zero: τ(1 − (1 − 1/τ)^200) ≈ 181.35 ms
         let spans = spans(&[edge(0, 0, 1.0), edge(200, 0, 0.0)]);
         let h = peak_heat(&spans, ms(1000), 1000.0);
-        assert!((h - 181.27).abs() < 0.1, "{h}");
+        assert!((h - 181.35).abs() < 0.05, "{h}");
     }
 }

@@ -14,7 +14,7 @@ use serde_json::json;
 
 use super::Context;
 use super::gait::{duty_from_fraction, finite};
-use super::pulse::{full_scale_a, heat_limited_ms, heat_tau_ms};
+use super::pulse::{full_scale_a, heat_limited_ms};
 use crate::cli::CalibrateArgs;
 use crate::output::table::num;
 use crate::output::{Csv, Output, Table};
@@ -153,12 +153,7 @@ pub fn run_calibration(
         .board
         .get_limits()
         .context("cannot read the board's limits")?;
-    let heat_max = heat_limited_ms(
-        duty,
-        f64::from(limits.heat_budget_ms),
-        heat_tau_ms(target),
-        0.1,
-    );
+    let heat_max = heat_limited_ms(duty, limits.heat_budget_ms, 0.1);
     let lowered = heat_max < f64::from(limits.max_on_ms);
     if lowered {
         let max_on_ms = heat_max.floor().clamp(1.0, f64::from(u16::MAX)) as u16;

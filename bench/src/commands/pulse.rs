@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
-use meshworm_protocol::{Duty, SensorWindow, Subscription};
+use meshworm_protocol::{Duty, SensorWindow, Subscription, heat};
 use meshworm_sim::link::lock_sim;
 use serde_json::{Value, json};
 
@@ -77,30 +77,17 @@ pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>
     }
 }
 
-/// The longest pulse (ms) at `duty` that the board's I²t heat account allows from a cold
-/// channel, keeping `margin` (a fraction) of the budget for heat left from earlier pulses.
-///
-/// The firmware's account integrates the drive level (linear in duty for PWM on a
-/// current-regulated supply; a square-law board counts less, so this bound is safe for both)
-/// and leaks with time constant `heat_tau_ms`: after `t` ms at duty `d` from cold it holds
-/// `d·τ·(1 − e^(−t/τ))`. Infinite when the steady state `d·τ` stays inside the budget.
-pub fn heat_limited_ms(duty: f64, budget_ms: f64, heat_tau_ms: f64, margin: f64) -> f64 {
-    let budget = budget_ms * (1.0 - margin.clamp(0.0, 1.0));
-    let steady = duty * heat_tau_ms;
-    if duty <= 0.0 || steady <= budget {
-        f64::INFINITY
-    } else {
-        -heat_tau_ms * (1.0 - budget / steady).ln()
-    }
-}
-
-/// The board's heat time constant (ms): the scene's override on the emulator, else the
-/// firmware default of docs/architecture.md (1000 ms, the 100 µm wire's cooling constant).
-pub fn heat_tau_ms(target: &Target) -> f64 {
-    target
-        .scene()
-        .and_then(|s| s.board.heat_tau_ms)
-        .map_or(1000.0, f64::from)
+/// The longest pulse (ms) at `duty` (a fraction) that the board's I²t heat account admits
+/// from a cold channel, keeping `margin` (a fraction) of `budget_ms` for heat left from earlier
+/// pulses: the protocol's [`heat::ms_within_budget`], which holds whatever the board's heat
+/// time constant (the board does not report it) and whichever heat law it keeps (the linear
+/// law counts the most). `u32::MAX` ms when the budget never binds.
+pub fn heat_limited_ms(duty: f64, budget_ms: u16, margin: f64) -> f64 {
+    let keep = 1.0 - margin.clamp(0.0, 1.0);
+    let budget = (f64::from(budget_ms) * keep).floor() as u16;
+    let permille = (duty.clamp(0.0, 1.0) * 1000.0).round() as u16;
+    let rate = heat::HeatLaw::Linear.rate_permille(permille);
+    f64::from(heat::ms_within_budget(rate, budget, u32::MAX))
 }
 
 /// One pulse to apply and record.
@@ -550,14 +537,14 @@ mod tests {
     }
 
     #[test]
-    fn heat_limit_follows_the_leaky_account() {
-        // full duty, τ = 1000 ms, budget 200 ms: 1000·(1 − e^(−t/1000)) = 200 ⇒ t ≈ 223 ms
-        let t = heat_limited_ms(1.0, 200.0, 1000.0, 0.0);
-        assert!((t - 223.1).abs() < 0.5, "{t}");
-        // a duty whose steady state stays inside the budget is never cut
-        assert!(heat_limited_ms(0.1, 200.0, 1000.0, 0.0).is_infinite());
-        assert!(heat_limited_ms(0.0, 200.0, 1000.0, 0.0).is_infinite());
-        // a margin shortens it
-        assert!(heat_limited_ms(1.0, 200.0, 1000.0, 0.1) < t);
+    fn heat_limit_is_the_budget_over_the_rate() {
+        // full duty, budget 200 ms: 199 ms fit whatever the board's time constant
+        assert_eq!(heat_limited_ms(1.0, 200, 0.0), 199.0);
+        assert_eq!(heat_limited_ms(0.5, 200, 0.0), 399.0);
+        // no drive never binds; a margin shortens it
+        assert_eq!(heat_limited_ms(0.0, 200, 0.0), f64::from(u32::MAX));
+        assert_eq!(heat_limited_ms(1.0, 200, 0.1), 179.0);
+        // the boot budget never binds a pulse the max on-time allows
+        assert!(heat_limited_ms(1.0, u16::MAX, 0.1) > f64::from(u16::MAX) * 0.89);
     }
 }

@@ -16,7 +16,7 @@ use serde_json::{Value, json};
 use super::Context;
 use super::gait::finite;
 use super::pulse::{
-    PulseRun, PulseSpec, duty_for_current, full_scale_a, heat_limited_ms, heat_tau_ms, run_pulse,
+    PulseRun, PulseSpec, duty_for_current, full_scale_a, heat_limited_ms, run_pulse,
 };
 use crate::cli::{GlobalArgs, SweepArgs};
 use crate::output::table::num;
@@ -139,19 +139,8 @@ impl SweepResult {
 
 /// The pulse widths a level allows: the max on-time and the I²t budget from cold (see
 /// [`heat_limited_ms`]; `margin` keeps room for heat left from an earlier run).
-pub fn allowed_widths(
-    duty: Duty,
-    limits: &Limits,
-    heat_tau_ms: f64,
-    margin: f64,
-    candidates: &[u16],
-) -> Vec<u16> {
-    let heat = heat_limited_ms(
-        f64::from(duty.fraction()),
-        f64::from(limits.heat_budget_ms),
-        heat_tau_ms,
-        margin,
-    );
+pub fn allowed_widths(duty: Duty, limits: &Limits, margin: f64, candidates: &[u16]) -> Vec<u16> {
+    let heat = heat_limited_ms(f64::from(duty.fraction()), limits.heat_budget_ms, margin);
     candidates
         .iter()
         .copied()
@@ -185,13 +174,7 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
         let widths = if args.pulses_ms.is_empty() {
             // fresh emulated boards start cold; a board keeps a little heat between runs
             let margin = if probe.is_sim() { 0.02 } else { 0.1 };
-            allowed_widths(
-                duty,
-                &limits,
-                heat_tau_ms(&probe),
-                margin,
-                &DEFAULT_WIDTHS_MS,
-            )
+            allowed_widths(duty, &limits, margin, &DEFAULT_WIDTHS_MS)
         } else {
             args.pulses_ms.clone()
         };

@@ -1,4 +1,8 @@
-//! The heat account, in fixed point, evaluated in closed form so it never needs ticks.
+//! The board's heat account against [`Limits::heat_budget_ms`](crate::Limits::heat_budget_ms),
+//! in fixed point, evaluated in closed form so it never needs ticks. It lives here, shared by
+//! both ends, because it is what that limit means: the firmware keeps the account with these
+//! functions (re-exported as `meshworm_firmware::heat`), and a host plans pulses within the
+//! budget with [`ms_within_budget`] instead of a copy of the law.
 //!
 //! Each channel integrates the heating rate of its drive and leaks with the board's heat
 //! time constant τ. In discrete time (1 ms ticks), with `r` the heating rate as a fraction of
@@ -13,7 +17,7 @@
 //! `H` is in full-duty-equivalent milliseconds: a cold channel driven at full duty for
 //! `t ≪ τ` ms has `H ≈ t`. The firmware stores `H` only at switching edges and evaluates it
 //! from the last edge in closed form, so the account — and every decision taken from it — is
-//! the same however often [`poll`](crate::Firmware::poll) runs.
+//! the same however often the firmware is polled.
 //!
 //! ## Why the rate is linear in duty
 //!
@@ -22,7 +26,7 @@
 //! full current `I`, otherwise none, so its mean power is `d · I²R`, not `d² · I²R`. The
 //! account therefore integrates `r = d` ([`HeatLaw::Linear`], the default), with `d` the
 //! level the gate really applies (rounded up to its resolution, so any non-zero level on an
-//! [`OnOff`](crate::OnOff) gate counts as full duty). A board with a *linear* current-level
+//! on/off gate counts as full duty). A board with a *linear* current-level
 //! drive (a DAC-set current `d · I`) would heat with `d² · I²R`: [`HeatLaw::Square`]. Taking
 //! `d²` on a PWM board under-counts a partial-duty pulse by `1/d` (2.2 times at 450 ‰).
 //!
@@ -43,7 +47,7 @@
 /// How a channel's drive level turns into heat (see the [module docs](self)).
 ///
 /// ```
-/// use meshworm_firmware::heat::HeatLaw;
+/// use meshworm_protocol::heat::HeatLaw;
 /// assert_eq!(HeatLaw::Linear.rate_permille(450), 450);
 /// assert_eq!(HeatLaw::Square.rate_permille(500), 250);
 /// assert_eq!(HeatLaw::default(), HeatLaw::Linear);
@@ -117,7 +121,7 @@ const fn steady_q16(rate_permille: u16, tau_ms: u16) -> u64 {
 /// throughout (see [`HeatLaw::rate_permille`]; 0 = off), with time constant `tau_ms`.
 ///
 /// ```
-/// use meshworm_firmware::heat::{heat_after, HEAT_ONE_MS};
+/// use meshworm_protocol::heat::{heat_after, HEAT_ONE_MS};
 /// // full duty for 100 ms from cold, τ = 1000 ms: ≈ 95.2 ms-equivalent (1000·(1 − 0.999¹⁰⁰))
 /// let h = heat_after(0, 1000, 100, 1000);
 /// assert!((h as f64 / HEAT_ONE_MS as f64 - 95.2).abs() < 0.1);
@@ -149,7 +153,7 @@ pub const fn heat_after(h0: u32, rate_permille: u16, k: u32, tau_ms: u16) -> u32
 /// Assumes the account rises monotonically while on (true up to rounding).
 ///
 /// ```
-/// use meshworm_firmware::heat::{ms_until_budget, HEAT_ONE_MS};
+/// use meshworm_protocol::heat::{ms_until_budget, HEAT_ONE_MS};
 /// // from cold at full duty, τ = 1000 ms, budget 200 ms: 1000·(1 − 0.999ᵏ) ≤ 200 ⇔ k ≤ 223
 /// assert_eq!(ms_until_budget(0, 1000, 200 * HEAT_ONE_MS, 2000, 1000), Some(223));
 /// // a 200 ‰ drive never gets there (its steady state is exactly 200 ms)
@@ -180,4 +184,69 @@ pub const fn ms_until_budget(
         }
     }
     Some(lo)
+}
+
+/// The longest pulse (ms, up to `k_max`) at `rate_permille` that keeps the account of a cold
+/// channel within `budget_ms` (full-duty-equivalent ms) **whatever the board's time
+/// constant**: the account gains at most the rate per ms, so `⌊budget / rate⌋` ms fit (and,
+/// for a time constant much longer than the pulse, no more do), less the few Q16 units the
+/// board's fixed point may over-count (in its own favour; under a millisecond for pulses up
+/// to ≈ 30 s at full rate). This is what a host can know from what the board reports
+/// ([`Limits`](crate::Limits)); the board admits at least this much, more when its account
+/// leaks during the pulse. `k_max` for a rate of 0.
+///
+/// ```
+/// use meshworm_protocol::heat::{ms_until_budget, ms_within_budget, HEAT_ONE_MS};
+/// // a 200 ms budget at full drive: 199 ms, never refused by the account...
+/// assert_eq!(ms_within_budget(1000, 200, 2000), 199);
+/// // ...which the board's own account (here τ = 1000 ms) admits, with room to spare
+/// assert!(ms_until_budget(0, 1000, 200 * HEAT_ONE_MS, 2000, 1000) >= Some(199));
+/// // half the rate, twice as long; the boot budget (65535 ms) never binds a 2 s pulse
+/// assert_eq!(ms_within_budget(500, 200, 2000), 399);
+/// assert_eq!(ms_within_budget(1000, u16::MAX, 2000), 2000);
+/// ```
+#[must_use]
+pub const fn ms_within_budget(rate_permille: u16, budget_ms: u16, k_max: u32) -> u32 {
+    let r = if rate_permille > 1000 {
+        1000
+    } else {
+        rate_permille
+    } as u64;
+    if r == 0 {
+        return k_max;
+    }
+    let budget = budget_ms as u64 * HEAT_ONE_MS as u64;
+    // the steady state for the longest time constant, and the fixed point's worst over-count
+    // of `k` ms from it: `aᵏ` (Q31) is low by at most (k + 64) ulp, each product rounds once
+    let steady_max = steady_q16(r as u16, u16::MAX);
+    let k_exact = budget * 1000 / (r * HEAT_ONE_MS as u64);
+    let over = (steady_max * (k_exact + 64)).div_ceil(Q31) + 2;
+    let budget = budget.saturating_sub(over);
+    let k = budget * 1000 / (r * HEAT_ONE_MS as u64);
+    if k < k_max as u64 { k as u32 } else { k_max }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The host's bound never promises more than the board's account admits, for any time
+    /// constant, rate and budget.
+    #[test]
+    fn the_bound_within_the_budget_is_admitted_for_every_time_constant() {
+        for tau in [1u16, 2, 3, 7, 13, 100, 999, 1000, 4000, 30_000, 65535] {
+            for rate in [1u16, 3, 250, 320, 450, 999, 1000] {
+                for budget in [1u16, 2, 17, 200, 1000, 20_000, u16::MAX] {
+                    let k_max = 70_000;
+                    let bound = ms_within_budget(rate, budget, k_max);
+                    let board =
+                        ms_until_budget(0, rate, u32::from(budget) * HEAT_ONE_MS, k_max, tau);
+                    assert!(
+                        board.is_some_and(|k| k >= bound),
+                        "τ {tau}, rate {rate}, budget {budget}: host {bound}, board {board:?}"
+                    );
+                }
+            }
+        }
+    }
 }
