@@ -13,7 +13,7 @@ mod common;
 use std::time::Duration;
 
 use clap::Parser;
-use meshworm_driver::protocol::Duty;
+use meshworm_driver::protocol::{Direction, Duty};
 use meshworm_driver::{Event, gait};
 
 #[derive(Debug, Parser)]
@@ -46,6 +46,7 @@ fn main() -> common::anyhow_like::Result<()> {
             cli.period_ms,
             cli.pulse_ms,
             Duty::FULL,
+            Direction::Forward,
             Some(cli.cycles),
         )
     } else {
@@ -54,6 +55,7 @@ fn main() -> common::anyhow_like::Result<()> {
             cli.period_ms,
             cli.pulse_ms,
             Duty::FULL,
+            Direction::Forward,
             Some(cli.cycles),
         )
     };

@@ -307,7 +307,14 @@ fn killing_and_restarting_the_pty_server_mid_gait_is_ridden_out() {
         channels_first: 0,
     };
     board.subscribe(&subscription).unwrap();
-    let gait = meshworm_driver::gait::short_wave(5, 1000, 150, Duty::FULL, None);
+    let gait = meshworm_driver::gait::short_wave(
+        5,
+        1000,
+        150,
+        Duty::FULL,
+        meshworm_protocol::Direction::Forward,
+        None,
+    );
     board.start_gait(&gait).unwrap();
     board.sleep(Duration::from_millis(1300)).unwrap(); // mid-gait
     let frames_before = board.telemetry_received();

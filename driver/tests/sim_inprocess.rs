@@ -162,7 +162,14 @@ fn every_request_kind_works_against_the_emulator() {
 #[test]
 fn short_wave_gait_runs_and_reports_done() {
     let (board, sim) = open("paper", 4);
-    let g = gait::short_wave(5, 2500, 200, Duty::FULL, Some(1));
+    let g = gait::short_wave(
+        5,
+        2500,
+        200,
+        Duty::FULL,
+        meshworm_protocol::Direction::Forward,
+        Some(1),
+    );
     board.start_gait(&g).unwrap();
     let done = board
         .wait_event(Duration::from_secs(4), |e| matches!(e, Event::GaitDone(_)))
@@ -182,7 +189,14 @@ fn short_wave_gait_runs_and_reports_done() {
         "short wave: one segment at a time"
     );
     board
-        .start_gait(&gait::long_wave(5, 2500, 200, Duty::FULL, None))
+        .start_gait(&gait::long_wave(
+            5,
+            2500,
+            200,
+            Duty::FULL,
+            meshworm_protocol::Direction::Forward,
+            None,
+        ))
         .unwrap();
     board.sleep(Duration::from_millis(800)).unwrap();
     board.stop_gait().unwrap();

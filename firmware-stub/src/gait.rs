@@ -1,5 +1,9 @@
-//! Gait schedule of the paper's Fig. 9, as pure functions, plus the two presets the paper
-//! tested (Fig. 13).
+//! The gait planner: the schedule of the paper's Fig. 9 as pure functions — which segment is
+//! contracted in which slot ([`contracts`]), when each slot starts ([`slot_offset_ms`]), and
+//! over time which channel is on when ([`GaitPlan`], in any tick unit). The firmware runs its
+//! gaits with these; the emulator's physics tests and fits drive the plant with the same
+//! [`GaitPlan`]. The presets (the paper's short and long wave, Fig. 13) are the protocol's
+//! [`meshworm_protocol::gait`], re-exported here.
 //!
 //! One cycle of `period_ms` is divided into `segments` slots; slot `k` of a cycle starting at
 //! `t0` starts at `t0 + ⌊k · period_ms / segments⌋` (integer arithmetic, so the schedule never
@@ -30,62 +34,16 @@
 //! assert!(contracts(&long, 4, 4) && contracts(&long, 4, 0));
 //! ```
 
-use meshworm_protocol::{Direction, Duty, Gait};
+use meshworm_protocol::{Direction, Gait};
 
 /// A gait pulse clipped by a thermal limit to less than this (milliseconds) is skipped
 /// instead: a pulse that short barely heats the wire and would only add switching edges.
 pub const MIN_CLIPPED_PULSE_MS: u32 = 5;
 
-/// The short-wave gait of the paper (N_w = 1, l_w = 1): one segment contracted at a time.
-#[must_use]
-pub const fn short_wave(
-    segments: u8,
-    period_ms: u16,
-    pulse_ms: u16,
-    duty: Duty,
-    direction: Direction,
-    cycles: Option<u16>,
-) -> Gait {
-    Gait {
-        waves: 1,
-        wave_length: 1,
-        segments,
-        period_ms,
-        pulse_ms,
-        duty,
-        direction,
-        cycles,
-    }
-}
-
-/// The long-wave gait of the paper (N_w = 1, l_w = 2): two adjacent segments at a time.
-#[must_use]
-pub const fn long_wave(
-    segments: u8,
-    period_ms: u16,
-    pulse_ms: u16,
-    duty: Duty,
-    direction: Direction,
-    cycles: Option<u16>,
-) -> Gait {
-    Gait {
-        waves: 1,
-        wave_length: 2,
-        segments,
-        period_ms,
-        pulse_ms,
-        duty,
-        direction,
-        cycles,
-    }
-}
-
-/// The paper's experiment (§IV-A, §V): short wave on 5 segments at f = 0.4 Hz
-/// (2500 ms period), 200 ms full-drive pulses, running until stopped.
-pub const PAPER_SHORT_WAVE: Gait = short_wave(5, 2500, 200, Duty::FULL, Direction::Forward, None);
-
-/// The paper's long-wave experiment: as [`PAPER_SHORT_WAVE`] with l_w = 2.
-pub const PAPER_LONG_WAVE: Gait = long_wave(5, 2500, 200, Duty::FULL, Direction::Forward, None);
+pub use meshworm_protocol::gait::{
+    PAPER_LONG_WAVE, PAPER_PERIOD_MS, PAPER_PULSE_MS, PAPER_SHORT_WAVE, long_wave, reversed,
+    short_wave, wave,
+};
 
 /// Why a gait's shape is invalid (see [`check_shape`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -172,10 +130,148 @@ pub const fn contracted_count(gait: &Gait, slot: u8) -> u16 {
 /// Offset of slot `slot` from the start of its cycle, milliseconds: `⌊slot · period / segments⌋`.
 #[must_use]
 pub const fn slot_offset_ms(gait: &Gait, slot: u8) -> u32 {
-    if gait.segments == 0 {
+    slot_offset(gait.segments, gait.period_ms as u64, slot as u64) as u32
+}
+
+/// `⌊slot · period / segments⌋` in the unit of `period` (0 for no segments).
+const fn slot_offset(segments: u8, period: u64, slot: u64) -> u64 {
+    if segments == 0 {
         return 0;
     }
-    slot as u32 * gait.period_ms as u32 / gait.segments as u32
+    slot * period / segments as u64
+}
+
+/// A gait's planned drive over time, in any tick unit (milliseconds on the board; the
+/// emulator's physics tests use nanoseconds): slot `k` of the run (counting on across cycles)
+/// starts at `⌊k / segments⌋ · period + ⌊(k mod segments) · period / segments⌋` and pulses the
+/// segments [`contracts`] names for `pulse` ticks (a pulse longer than a slot overlaps the
+/// next slots). This is the plan the firmware's gait follows; the board's interlocks may
+/// still clip or skip a pulse of it (see the [module docs](self)).
+///
+/// ```
+/// use meshworm_firmware::gait::{GaitPlan, PAPER_SHORT_WAVE, PAPER_LONG_WAVE};
+/// let plan = GaitPlan::of(&PAPER_SHORT_WAVE); // 500 ms slots, 200 ms pulses
+/// assert!(plan.is_on(0, 0) && !plan.is_on(0, 1));
+/// assert!(!plan.is_on(200, 0) && plan.is_on(500, 1) && plan.is_on(2699, 0));
+/// assert_eq!(plan.next_switch(0), 200);
+/// assert_eq!(plan.next_switch(200), 500);
+/// // the same plan in nanoseconds
+/// let ns = GaitPlan::with_ticks(&PAPER_LONG_WAVE, 2_500_000_000, 200_000_000);
+/// assert!(ns.is_on(2_000_000_000, 4) && ns.is_on(2_000_000_000, 0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GaitPlan {
+    gait: Gait,
+    period: u64,
+    pulse: u64,
+}
+
+impl GaitPlan {
+    /// The plan of `gait` in milliseconds (its `period_ms` and `pulse_ms`).
+    #[must_use]
+    pub const fn of(gait: &Gait) -> GaitPlan {
+        GaitPlan::with_ticks(gait, gait.period_ms as u64, gait.pulse_ms as u64)
+    }
+
+    /// The plan of `gait`'s shape (waves, wave length, segments, direction) with its period
+    /// and pulse given in another tick unit.
+    #[must_use]
+    pub const fn with_ticks(gait: &Gait, period: u64, pulse: u64) -> GaitPlan {
+        GaitPlan {
+            gait: *gait,
+            period,
+            pulse,
+        }
+    }
+
+    /// The gait planned.
+    #[must_use]
+    pub const fn gait(&self) -> &Gait {
+        &self.gait
+    }
+
+    /// Whether the plan drives anything (segments, waves, a period of at least one tick per
+    /// slot, and a pulse).
+    const fn drives(&self) -> bool {
+        self.gait.segments > 0
+            && self.gait.waves > 0
+            && self.period >= self.gait.segments as u64
+            && self.pulse > 0
+    }
+
+    /// Start of slot `k` of the run (`k` counts on across cycles), in ticks from its start.
+    #[must_use]
+    pub const fn slot_start(&self, k: u64) -> u64 {
+        let n = if self.gait.segments == 0 {
+            1
+        } else {
+            self.gait.segments as u64
+        };
+        (k / n)
+            .saturating_mul(self.period)
+            .saturating_add(slot_offset(self.gait.segments, self.period, k % n))
+    }
+
+    /// The slot of the run in force at `t`: the last one started at or before `t`.
+    #[must_use]
+    pub const fn slot_at(&self, t: u64) -> u64 {
+        if !self.drives() {
+            return 0;
+        }
+        let n = self.gait.segments as u64;
+        let within = t % self.period;
+        let slot = ((within + 1) * n - 1) / self.period;
+        let slot = if slot >= n { n - 1 } else { slot };
+        (t / self.period) * n + slot
+    }
+
+    /// Whether the plan has `segment` on at `t` (right-continuous: on at a pulse's start, off
+    /// at its end).
+    #[must_use]
+    pub const fn is_on(&self, t: u64, segment: u8) -> bool {
+        if !self.drives() {
+            return false;
+        }
+        let n = self.gait.segments as u64;
+        let mut k = self.slot_at(t);
+        loop {
+            let start = self.slot_start(k);
+            if t >= start.saturating_add(self.pulse) {
+                return false;
+            }
+            if contracts(&self.gait, (k % n) as u8, segment) {
+                return true;
+            }
+            if k == 0 {
+                return false;
+            }
+            k -= 1;
+        }
+    }
+
+    /// The first switching instant strictly after `t`: a slot start or a pulse end.
+    /// `u64::MAX` for a plan that drives nothing.
+    #[must_use]
+    pub const fn next_switch(&self, t: u64) -> u64 {
+        if !self.drives() {
+            return u64::MAX;
+        }
+        let mut k = self.slot_at(t);
+        let mut next = self.slot_start(k + 1);
+        loop {
+            let end = self.slot_start(k).saturating_add(self.pulse);
+            if end <= t {
+                return next;
+            }
+            if end < next {
+                next = end;
+            }
+            if k == 0 {
+                return next;
+            }
+            k -= 1;
+        }
+    }
 }
 
 /// Theoretical speed of the paper's eq. 6, `δ · N_w · l_w · f`, in the unit of `delta`

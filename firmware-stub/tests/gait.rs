@@ -693,3 +693,65 @@ fn the_documented_schedule_formula_and_example_hold() {
         vec![0, 333, 666]
     );
 }
+
+/// The gait planner ([`GaitPlan`]) is the plan the firmware follows: on the pins, tick by tick,
+/// for gaits the interlocks never clip (a backward double wave with overlapping pulses too).
+#[test]
+fn the_pins_follow_the_gait_planner_tick_by_tick() {
+    use meshworm_firmware::gait::{GaitPlan, wave};
+    let gaits = [
+        short_wave(5, 2500, 100, Duty::FULL, Direction::Forward, Some(2)),
+        wave(2, 1, 6, 3000, 80, Duty::FULL, Direction::Backward, Some(2)),
+        short_wave(3, 1001, 150, Duty::FULL, Direction::Forward, Some(2)),
+    ];
+    for gait in gaits {
+        let mut bench = board();
+        let start = 1000;
+        assert_eq!(bench.request(start, &Request::StartGait(gait)), Uplink::Ack);
+        let plan = GaitPlan::of(&gait);
+        let end = start + 2 * u32::from(gait.period_ms);
+        for t in start..end {
+            if t % 500 == 0 {
+                bench.request(t, &Request::Heartbeat);
+            } else {
+                bench.poll(t);
+            }
+            for segment in 0..gait.segments {
+                assert_eq!(
+                    bench.on(usize::from(segment)),
+                    plan.is_on(u64::from(t - start), segment),
+                    "{gait:?}: segment {segment} at {t}"
+                );
+            }
+        }
+        assert!(
+            bench
+                .events()
+                .iter()
+                .all(|e| !matches!(e, Uplink::SafetyTrip(_))),
+            "{gait:?} was clipped"
+        );
+    }
+}
+
+/// `next_switch` finds every edge `is_on` has, and no other instant but slot starts.
+#[test]
+fn the_planner_s_next_switch_lands_on_every_edge() {
+    use meshworm_firmware::gait::{GaitPlan, wave};
+    let gait = wave(1, 2, 5, 2500, 700, Duty::FULL, Direction::Forward, None);
+    let plan = GaitPlan::of(&gait);
+    let mut t = 0;
+    let mut switches = Vec::new();
+    while t < 5000 {
+        t = plan.next_switch(t);
+        switches.push(t);
+    }
+    for k in 1..5000u64 {
+        let changed = (0..5).any(|s| plan.is_on(k, s) != plan.is_on(k - 1, s));
+        if changed {
+            assert!(switches.contains(&k), "edge at {k} missed");
+        }
+    }
+    // slot starts and pulse ends only
+    assert!(switches.iter().all(|&s| s % 500 == 0 || s % 500 == 200));
+}

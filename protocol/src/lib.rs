@@ -45,6 +45,7 @@
 extern crate std;
 
 pub mod frame;
+pub mod gait;
 pub mod heat;
 pub mod message;
 pub mod samples;

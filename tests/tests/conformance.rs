@@ -221,16 +221,14 @@ fn spans_of(t: &Target, channel: usize) -> Option<Vec<gates::Span>> {
 }
 
 fn short_wave(segments: u8, period_ms: u16, pulse_ms: u16, cycles: Option<u16>) -> Gait {
-    Gait {
-        waves: 1,
-        wave_length: 1,
+    meshworm_protocol::gait::short_wave(
         segments,
         period_ms,
         pulse_ms,
-        duty: Duty::FULL,
-        direction: Direction::Forward,
+        Duty::FULL,
+        Direction::Forward,
         cycles,
-    }
+    )
 }
 
 /// Segments a gait can run over on this target (the paper's worm has 5).

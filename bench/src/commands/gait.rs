@@ -2,7 +2,8 @@
 //! [`crate::experiments::gait`], its rendering [`crate::output::gait`]).
 
 use anyhow::{Context as _, Result, bail};
-use meshworm_protocol::{Direction, Duty, Gait};
+use meshworm_driver::gait::{self, PAPER_LONG_WAVE, PAPER_SHORT_WAVE};
+use meshworm_protocol::{Direction, Duty};
 
 use super::Context;
 use crate::cli::{GaitArgs, GaitMode, GaitParams};
@@ -20,8 +21,17 @@ impl GaitSpec {
     /// The spec from the command-line parameters, for `target`.
     pub fn from_params(params: &GaitParams, target: &Target) -> Result<GaitSpec> {
         let (waves, wave_length, label) = match params.mode {
-            GaitMode::Short => (1, 1, "short-wave"),
-            GaitMode::Long => (1, 2, "long-wave"),
+            // the presets' shapes (N_w, l_w); the rest comes from the command line
+            GaitMode::Short => (
+                PAPER_SHORT_WAVE.waves,
+                PAPER_SHORT_WAVE.wave_length,
+                "short-wave",
+            ),
+            GaitMode::Long => (
+                PAPER_LONG_WAVE.waves,
+                PAPER_LONG_WAVE.wave_length,
+                "long-wave",
+            ),
             GaitMode::Custom => (
                 params
                     .waves
@@ -95,16 +105,16 @@ impl GaitSpec {
             Direction::Forward
         };
         Ok(GaitSpec {
-            gait: Gait {
+            gait: gait::wave(
                 waves,
                 wave_length,
                 segments,
-                period_ms: params.period_ms,
-                pulse_ms: params.pulse_ms,
+                params.period_ms,
+                params.pulse_ms,
                 duty,
                 direction,
-                cycles: Some(params.cycles),
-            },
+                Some(params.cycles),
+            ),
             settle_cycles: params.settle_cycles,
             telemetry_ms: params.telemetry_ms,
             label: label.to_string(),

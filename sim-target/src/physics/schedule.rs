@@ -1,11 +1,12 @@
-//! A **test-only** gait schedule applied to a [`World`] directly, without the firmware.
-//!
-//! It follows the gait semantics of `docs/architecture.md` ("Gait"): a cycle of `period_s` has
-//! `segments` slots; in slot `k` wave `w` contracts the `wave_length` segments starting at
-//! `k + w·segments/waves` (mod segments); each segment of a contracted set is pulsed for
-//! `pulse_s` at `duty` at the slot start. The paper-reproduction tests that go through the real
+//! A **test-only** gait schedule applied to a [`World`] directly, without the rest of the
+//! firmware: the firmware's own gait planner ([`GaitPlan`], which the board's gait runs)
+//! on a nanosecond grid, in seconds. The paper-reproduction tests that go through the real
 //! firmware live in the board engineer's `tests/paper_*.rs`; this schedule exists so the
-//! physics can be fitted and checked on its own.
+//! physics can be fitted and checked on its own, with the board's gait rule (the board's
+//! interlocks, which may clip a planned pulse, are not applied here).
+
+use meshworm_firmware::gait::{self, GaitPlan};
+use meshworm_protocol::{Direction, Duty};
 
 use super::{PhysicsError, World};
 
@@ -27,90 +28,83 @@ pub struct GaitSchedule {
 }
 
 impl GaitSchedule {
-    /// Short wave (N_w = 1, l_w = 1).
+    /// Short wave (N_w = 1, l_w = 1: the preset [`gait::short_wave`]).
     pub fn short_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
-        GaitSchedule {
+        GaitSchedule::of_shape(
+            &gait::short_wave(0, 0, 0, Duty::FULL, Direction::Forward, None),
             segments,
             period_s,
             pulse_s,
-            waves: 1,
-            wave_length: 1,
-            duty: 1.0,
-        }
+        )
     }
 
-    /// Long wave (N_w = 1, l_w = 2).
+    /// Long wave (N_w = 1, l_w = 2: the preset [`gait::long_wave`]).
     pub fn long_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
+        GaitSchedule::of_shape(
+            &gait::long_wave(0, 0, 0, Duty::FULL, Direction::Forward, None),
+            segments,
+            period_s,
+            pulse_s,
+        )
+    }
+
+    /// The waves and wave length of `preset` on `segments` segments, at full duty.
+    fn of_shape(
+        preset: &meshworm_protocol::Gait,
+        segments: usize,
+        period_s: f64,
+        pulse_s: f64,
+    ) -> GaitSchedule {
         GaitSchedule {
             segments,
             period_s,
             pulse_s,
-            waves: 1,
-            wave_length: 2,
+            waves: usize::from(preset.waves),
+            wave_length: usize::from(preset.wave_length),
             duty: 1.0,
         }
     }
 
-    /// Slot length (ns): the schedule's clock counts whole nanoseconds, so a time built by
-    /// repeated addition (which drifts by picoseconds) still finds the slot it is in.
-    fn slot_ns(&self) -> u64 {
-        (to_ns(self.period_s) / self.segments.max(1) as u64).max(1)
+    /// The firmware's plan of this schedule, in nanoseconds: the schedule's clock counts whole
+    /// nanoseconds, so a time built by repeated addition (which drifts by picoseconds) still
+    /// finds the slot it is in. Counts above 255 saturate (channels are `u8` on the board).
+    fn plan(&self) -> GaitPlan {
+        let byte = |n: usize| u8::try_from(n).unwrap_or(u8::MAX);
+        let shape = gait::wave(
+            byte(self.waves),
+            byte(self.wave_length),
+            byte(self.segments),
+            0,
+            0,
+            Duty::FULL,
+            Direction::Forward,
+            None,
+        );
+        GaitPlan::with_ticks(&shape, to_ns(self.period_s), to_ns(self.pulse_s))
     }
 
-    fn pulse_ns(&self) -> u64 {
-        to_ns(self.pulse_s)
-    }
-
-    /// True if segment `seg` is contracted in slot `k`.
+    /// True if segment `seg` is contracted in slot `k` (the firmware's [`gait::contracts`]).
     pub fn contracted(&self, slot: usize, seg: usize) -> bool {
-        let n = self.segments.max(1);
-        let waves = self.waves.max(1);
-        (0..waves).any(|w| {
-            let start = slot + w * n / waves;
-            (0..self.wave_length).any(|j| (start + j) % n == seg % n)
-        })
+        let byte = |n: usize| u8::try_from(n).unwrap_or(u8::MAX);
+        gait::contracts(self.plan().gait(), byte(slot), byte(seg))
     }
 
     /// Fills `gates` with the duties at time `t` (right-continuous; `t` is read to the
     /// nearest nanosecond). A pulse longer than a slot overlaps the following slots, as in the
     /// firmware.
     pub fn gates_at(&self, t: f64, gates: &mut [f64]) {
-        let slot = self.slot_ns();
-        let n = self.segments.max(1) as u64;
+        let plan = self.plan();
         let now = to_ns(t);
-        let k_abs = now / slot;
-        let back = self.pulse_ns().div_ceil(slot) + 1;
-        for g in gates.iter_mut() {
-            *g = 0.0;
-        }
-        for k in k_abs.saturating_sub(back)..=k_abs {
-            let start = k * slot;
-            if now >= start && now < start + self.pulse_ns() {
-                let slot_index = (k % n) as usize;
-                for (seg, g) in gates.iter_mut().enumerate() {
-                    if self.contracted(slot_index, seg) {
-                        *g = self.duty;
-                    }
-                }
-            }
+        for (seg, g) in gates.iter_mut().enumerate() {
+            let on = u8::try_from(seg).is_ok_and(|s| plan.is_on(now, s));
+            *g = if on { self.duty } else { 0.0 };
         }
     }
 
     /// The first switching instant strictly after `t` (a slot start or a pulse end), on the
     /// nanosecond grid.
     pub fn next_switch(&self, t: f64) -> f64 {
-        let slot = self.slot_ns();
-        let now = to_ns(t);
-        let k_abs = now / slot;
-        let back = self.pulse_ns().div_ceil(slot) + 1;
-        let mut next = (k_abs + 1) * slot;
-        for k in k_abs.saturating_sub(back)..=k_abs {
-            let end = k * slot + self.pulse_ns();
-            if end > now && end < next {
-                next = end;
-            }
-        }
-        next as f64 / 1e9
+        self.plan().next_switch(to_ns(t)) as f64 / 1e9
     }
 
     /// Every switching instant in `(0, duration_s)` (the slot starts and pulse ends).
