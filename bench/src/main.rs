@@ -11,7 +11,6 @@ mod args;
 mod cli;
 mod commands;
 mod experiments;
-mod hall;
 mod interrupt;
 mod output;
 mod perf;

@@ -52,6 +52,7 @@ mod error;
 pub mod faulty;
 pub mod gait;
 mod hal;
+pub mod hall;
 mod serial;
 #[cfg(feature = "sim")]
 mod sim;

@@ -15,12 +15,12 @@ use serde_json::{Value, json};
 use super::Context;
 use super::gait::{duty_from_fraction, duty_text, finite, hall_laws};
 use crate::cli::{DriveArgs, PulseArgs};
-use crate::hall::HallLaw;
 use crate::output::partial::keep_on_error;
 use crate::output::table::num;
 use crate::output::{Csv, Output, Table};
 use crate::target::{Target, TelemetryDrain, check_samples, summarize_events};
 use crate::{bail_usage, usage::usage};
+use meshworm_driver::hall::HallLaw;
 
 /// The full-duty coil current (A) of a target: `--full-scale-ma` when given, else the scene's
 /// supply on the emulator, else the drive current the board is provisioned for (its
@@ -169,7 +169,7 @@ pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
     let hall = laws
         .first()
         .copied()
-        .unwrap_or_else(|| HallLaw::new(info.adc_bits, 0.0));
+        .unwrap_or_else(|| HallLaw::ratiometric(info.adc_bits, 0.0));
     target
         .board
         .subscribe(&Subscription {

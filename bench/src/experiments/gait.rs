@@ -14,11 +14,11 @@ use meshworm_driver::Event;
 use meshworm_protocol::{Duty, Gait, SensorWindow, Subscription};
 use meshworm_sim::link::lock_sim;
 
-use crate::hall::HallLaw;
 use crate::output::Output;
 use crate::output::partial::PartialData;
 use crate::stats;
 use crate::target::{Target, TelemetryDrain};
+use meshworm_driver::hall::HallLaw;
 
 /// A gait to run and how to measure it.
 #[derive(Debug, Clone)]
@@ -183,20 +183,18 @@ pub struct GaitRun {
 /// the scene (2·r_rest − mount offset), which fixes the scale. Δ separation = 2·Δr.
 pub fn hall_laws(target: &Target, rest: &[u16]) -> (Vec<HallLaw>, Option<f64>) {
     let bits = target.info().adc_bits.max(1);
-    let mut laws: Vec<HallLaw> = rest
-        .iter()
-        .map(|&c| HallLaw::new(bits, f64::from(c)))
-        .collect();
+    let spec = target.scene().and_then(|s| s.hall.as_ref());
+    // the emulator's sensor supply and ADC reference come from its scene; a board's sensors
+    // are taken to be ratiometric on its 5 V rail (the board does not report them)
+    let law = |c: u16| match spec {
+        Some(h) => HallLaw::new(bits, h.adc_reference_v, h.supply_v, f64::from(c)),
+        None => HallLaw::ratiometric(bits, f64::from(c)),
+    };
+    let laws: Vec<HallLaw> = rest.iter().map(|&c| law(c)).collect();
     let mut mm_per_unit = None;
     if let Some(scene) = target.scene()
         && let (Some(hall), Some(mesh)) = (&scene.hall, &scene.mesh)
     {
-        let full = f64::from(1u32 << bits.min(16));
-        let quiescent = hall.supply_v / 2.0 / hall.adc_reference_v * full;
-        for (law, &c) in laws.iter_mut().zip(rest) {
-            law.quiescent_counts = quiescent;
-            law.delta0 = law.inverse_cube_root(f64::from(c));
-        }
         let separation_mm = (2.0 * mesh.rest_radius_m - hall.mount_offset_m) * 1000.0;
         let d0 = crate::stats::mean(&laws.iter().map(|l| l.delta0).collect::<Vec<_>>());
         if d0.is_finite() && d0 > 0.0 {

@@ -1,6 +1,7 @@
 //! Residual statistics of a replay: per hall channel RMS and max in ADC counts and in mm of
 //! radius through the hall law, per camera marker in mm; replies and trips that agree.
 
+use meshworm_driver::hall::HallLaw;
 use meshworm_sim::scene::Scene;
 use serde::{Deserialize, Serialize};
 
@@ -21,8 +22,8 @@ pub enum Against {
 /// the rest separation and the field at rest. NaN at or below the quiescent output.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HallToRadius {
-    quiescent_v: f64,
-    volts_per_count: f64,
+    /// The sensors' law (the driver's: counts → field volts → `V^(−1/3)`).
+    law: HallLaw,
     k: f64,
     offset_m: f64,
 }
@@ -37,8 +38,12 @@ impl HallToRadius {
         let rest_separation = 2.0 * mesh.rest_radius_m - hall.mount_offset_m;
         let rest_v = hall.sensitivity_v_per_t * hall.field_at_rest_t;
         (rest_v > 0.0 && rest_separation > 0.0).then(|| HallToRadius {
-            quiescent_v: 0.5 * hall.supply_v,
-            volts_per_count: hall.adc_reference_v / 1024.0,
+            law: HallLaw {
+                adc_bits: 10, // the emulated board's ADC
+                reference_v: hall.adc_reference_v,
+                supply_v: hall.supply_v,
+                delta0: rest_v.powf(-1.0 / 3.0),
+            },
             k: rest_separation * rest_v.cbrt(),
             offset_m: hall.mount_offset_m,
         })
@@ -46,12 +51,8 @@ impl HallToRadius {
 
     /// Radius (m) of a reading in counts (taken at the middle of its count).
     pub fn radius_m(&self, counts: f64) -> f64 {
-        let v = (counts + 0.5) * self.volts_per_count - self.quiescent_v;
-        if v > 0.0 {
-            (self.k / v.cbrt() + self.offset_m) / 2.0
-        } else {
-            f64::NAN
-        }
+        // NaN at or below the quiescent output, from the law
+        (self.k * self.law.inverse_cube_root(counts) + self.offset_m) / 2.0
     }
 }
 
