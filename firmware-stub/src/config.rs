@@ -17,7 +17,7 @@
 //! assert_eq!(Config::default(), Config::ATMEGA88PA);
 //! ```
 
-use meshworm_protocol::{Duty, FirmwareVersion, Limits, Provisioning};
+use meshworm_protocol::{Duty, FirmwareVersion, LimitKind, Limits, Provisioning};
 
 use crate::heat::HeatLaw;
 use crate::thermal::{ProvisioningError, ThermalModel};
@@ -54,10 +54,14 @@ pub struct Config {
 
 /// Why a [`Config`] is unusable (see [`Config::validate`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ConfigError {
     /// A boot-time limit is above its cap (the firmware would clamp it).
-    #[error("a boot-time limit is above its cap")]
-    LimitAboveCap,
+    #[error("the boot-time limit {limit} is above its cap")]
+    LimitAboveCap {
+        /// The first limit found above its cap.
+        limit: LimitKind,
+    },
     /// The heat time constant is zero.
     #[error("the heat time constant is zero")]
     ZeroHeatTimeConstant,
@@ -65,8 +69,11 @@ pub enum ConfigError {
     #[error("the watchdog limit or cap is zero")]
     ZeroWatchdog,
     /// A duty limit or cap is above 1000 ‰.
-    #[error("a duty limit is above 1000 permille")]
-    InvalidDuty,
+    #[error("a duty limit of {permille} permille is above 1000 permille")]
+    InvalidDuty {
+        /// The duty limit or cap found invalid (‰).
+        permille: u16,
+    },
     /// The provisioning cannot bound its hardware.
     #[error("the provisioning cannot protect its hardware")]
     Provisioning(#[source] ProvisioningError),
@@ -259,11 +266,15 @@ impl Config {
         if self.caps.watchdog_ms == 0 || self.limits.watchdog_ms == 0 {
             return Err(ConfigError::ZeroWatchdog);
         }
-        if !self.caps.max_duty.is_valid() || !self.limits.max_duty.is_valid() {
-            return Err(ConfigError::InvalidDuty);
+        for duty in [self.caps.max_duty, self.limits.max_duty] {
+            if !duty.is_valid() {
+                return Err(ConfigError::InvalidDuty {
+                    permille: duty.permille(),
+                });
+            }
         }
-        if !within(&self.limits, &self.caps) {
-            return Err(ConfigError::LimitAboveCap);
+        if let Some((limit, _cap)) = crate::firmware::above_cap(&self.limits, &self.caps) {
+            return Err(ConfigError::LimitAboveCap { limit });
         }
         Ok(())
     }
@@ -274,16 +285,6 @@ impl Default for Config {
     fn default() -> Self {
         Config::ATMEGA88PA
     }
-}
-
-/// Whether every field of `limits` is at most the same field of `caps`.
-pub(crate) const fn within(limits: &Limits, caps: &Limits) -> bool {
-    limits.max_on_ms <= caps.max_on_ms
-        && limits.heat_budget_ms <= caps.heat_budget_ms
-        && limits.min_cooldown_ms <= caps.min_cooldown_ms
-        && limits.max_channels_on <= caps.max_channels_on
-        && limits.watchdog_ms <= caps.watchdog_ms
-        && limits.max_duty.permille() <= caps.max_duty.permille()
 }
 
 /// `limits` with every field clamped to its cap.

@@ -47,16 +47,31 @@ pub use meshworm_protocol::gait::{
 
 /// Why a gait's shape is invalid (see [`check_shape`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum GaitShapeError {
     /// `waves`, `wave_length`, `segments` or `pulse_ms` is zero, or `cycles` is `Some(0)`.
     #[error("a gait parameter is zero")]
     Zero,
     /// `period_ms` is shorter than `segments` (a slot would be shorter than 1 ms).
-    #[error("gait period shorter than one ms per slot")]
-    PeriodTooShort,
+    #[error(
+        "a gait period of {period_ms} ms is shorter than one ms for each of its {segments} slots"
+    )]
+    PeriodTooShort {
+        /// The gait's period (ms).
+        period_ms: u16,
+        /// Its segments (= slots per cycle).
+        segments: u8,
+    },
     /// More waves than segments, or a wave longer than the body.
-    #[error("waves overlap or exceed the body")]
-    TooManyContracted,
+    #[error(
+        "{contracted} contracted segments per slot (waves × wave length) exceed the body's {segments}"
+    )]
+    TooManyContracted {
+        /// `waves · wave_length`.
+        contracted: u16,
+        /// The body's segments.
+        segments: u8,
+    },
 }
 
 /// Checks the shape of a gait (independent of the board's limits and channel count).
@@ -79,10 +94,16 @@ pub const fn check_shape(gait: &Gait) -> Result<(), GaitShapeError> {
         return Err(GaitShapeError::Zero);
     }
     if (gait.period_ms as u32) < gait.segments as u32 {
-        return Err(GaitShapeError::PeriodTooShort);
+        return Err(GaitShapeError::PeriodTooShort {
+            period_ms: gait.period_ms,
+            segments: gait.segments,
+        });
     }
     if gait.waves as u32 * gait.wave_length as u32 > gait.segments as u32 {
-        return Err(GaitShapeError::TooManyContracted);
+        return Err(GaitShapeError::TooManyContracted {
+            contracted: gait.waves as u16 * gait.wave_length as u16,
+            segments: gait.segments,
+        });
     }
     Ok(())
 }

@@ -86,6 +86,19 @@ pub struct OnOff<P: OutputPin>(pub P);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OnOffError<E>(pub E);
 
+impl<E> core::fmt::Display for OnOffError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // the pin's own error is the cause (`source`), not repeated here
+        f.write_str("the gate's output pin failed")
+    }
+}
+
+impl<E: core::error::Error + 'static> core::error::Error for OnOffError<E> {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        Some(&self.0)
+    }
+}
+
 impl<E: core::fmt::Debug> embedded_hal::pwm::Error for OnOffError<E> {
     fn kind(&self) -> ErrorKind {
         ErrorKind::Other
@@ -126,6 +139,14 @@ pub struct NoAdc;
 /// The error of [`NoAdc`]: there is no ADC.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NoAdcError;
+
+impl core::fmt::Display for NoAdcError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("this board has no ADC")
+    }
+}
+
+impl core::error::Error for NoAdcError {}
 
 impl HallAdc for NoAdc {
     type Error = NoAdcError;

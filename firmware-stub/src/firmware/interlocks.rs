@@ -123,7 +123,7 @@ impl Refusal {
 
 /// The first field of `limits` above its cap in `caps` (an invalid duty counts as above),
 /// with the cap.
-pub(super) fn above_cap(limits: &Limits, caps: &Limits) -> Option<(LimitKind, u32)> {
+pub(crate) fn above_cap(limits: &Limits, caps: &Limits) -> Option<(LimitKind, u32)> {
     let checks = [
         (
             LimitKind::MaxOnTime,

@@ -25,6 +25,7 @@ use crate::tx::TxQueue;
 use channel::{Channel, HeatModel};
 use closed_loop::ClosedLoopRun;
 use gait::GaitRun;
+pub(crate) use interlocks::above_cap;
 use telemetry::TelemetryRun;
 
 /// `SafetyTrip::channel` value meaning "every channel".
