@@ -10,9 +10,7 @@ use crate::cli::{GaitArgs, GaitMode, GaitParams};
 use crate::output::Table;
 use crate::output::table::{num, rel_diff};
 
-pub use crate::experiments::gait::{
-    GaitRun, GaitSpec, GaitSummary, duty_text, hall_laws, run_gait, sample_at,
-};
+pub use crate::experiments::gait::{GaitRun, GaitSpec, GaitSummary, duty_text, run_gait};
 pub use crate::output::gait::{finite, segment_table, summary_json};
 use crate::target::{Target, check_samples, summarize_events};
 use crate::{bail_usage, usage::usage};

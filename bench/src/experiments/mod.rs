@@ -13,16 +13,19 @@
 //! * [`accuracy`]: the integrators' work-precision report ([`peer`]: diffsol on the same ODE).
 
 pub mod accuracy;
+pub mod calibrate;
 pub mod clock_map;
 pub mod covariance;
 pub mod fit;
 pub mod gait;
 pub mod num;
 pub mod peer;
+pub mod pulse;
 pub mod replay;
 pub mod residuals;
 pub mod scene_keys;
 pub mod shard;
+pub mod speed;
 pub mod timing;
 pub mod track;
 

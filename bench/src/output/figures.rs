@@ -3,9 +3,9 @@
 //! (f_obj against the pulse time, iterations marked) and the work-precision diagram (points
 //! labelled with their step size).
 
-use crate::commands::calibrate::CalibrationOutcome;
-use crate::commands::pulse::PulseRun;
 use crate::commands::sweep::SweepResult;
+use crate::experiments::calibrate::CalibrationOutcome;
+use crate::experiments::pulse::PulseRun;
 
 use super::plot::{Chart, Figure, Series, axis_label};
 
@@ -205,7 +205,7 @@ pub fn fig19(outcome: &CalibrationOutcome) -> Figure {
     let labels: Vec<String> = outcome.iterations.iter().map(|r| r.k.to_string()).collect();
     let panel = |title: &str,
                  y_label: &str,
-                 value: fn(&crate::commands::calibrate::IterationRow) -> f64| {
+                 value: fn(&crate::experiments::calibrate::IterationRow) -> f64| {
         let trials: Vec<(f64, f64)> = outcome
             .iterations
             .iter()

@@ -1,6 +1,8 @@
 //! Everything a run leaves behind: tables and text on stdout (or one JSON object with `--json`),
 //! CSV files and PNG/SVG plots in the output directory, progress bars on stderr.
 
+pub mod accuracy;
+pub mod calibrate;
 pub mod csv;
 pub mod figures;
 pub mod fit;
@@ -8,8 +10,10 @@ pub mod gait;
 pub mod partial;
 pub mod plot;
 pub mod provenance;
+pub mod pulse;
 pub mod replay;
 pub mod report;
+pub mod speed;
 pub mod table;
 
 use std::io::IsTerminal;
