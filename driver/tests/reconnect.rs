@@ -75,14 +75,7 @@ fn a_brown_out_mid_gait_is_ridden_out_and_the_experiment_is_told() {
     };
     board.set_limits(&lowered).unwrap();
     board.subscribe(&subscription()).unwrap();
-    let gait = meshworm_driver::gait::short_wave(
-        5,
-        2500,
-        200,
-        Duty::FULL,
-        meshworm_protocol::Direction::Forward,
-        None,
-    );
+    let gait = meshworm_driver::gait::PAPER_SHORT_WAVE;
     board.start_gait(&gait).unwrap();
     board.sleep(ms(3100)).unwrap(); // cycle 2, slot 1: segment 1 mid-pulse
     let reset_at = {
@@ -155,14 +148,7 @@ fn an_unplugged_port_that_returns_is_ridden_out_mid_gait() {
         ..ReconnectPolicy::default()
     };
     let (board, sim, faults) = open("paper", 22, Some(policy));
-    let gait = meshworm_driver::gait::short_wave(
-        5,
-        2500,
-        200,
-        Duty::FULL,
-        meshworm_protocol::Direction::Forward,
-        None,
-    );
+    let gait = meshworm_driver::gait::PAPER_SHORT_WAVE;
     board.start_gait(&gait).unwrap();
     board.sleep(ms(600)).unwrap();
     let watchdog = ms(u64::from(board.limits().watchdog_ms));

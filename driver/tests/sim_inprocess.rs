@@ -188,16 +188,7 @@ fn short_wave_gait_runs_and_reports_done() {
         stats.max_channels_on, 1,
         "short wave: one segment at a time"
     );
-    board
-        .start_gait(&gait::long_wave(
-            5,
-            2500,
-            200,
-            Duty::FULL,
-            meshworm_protocol::Direction::Forward,
-            None,
-        ))
-        .unwrap();
+    board.start_gait(&gait::PAPER_LONG_WAVE).unwrap();
     board.sleep(Duration::from_millis(800)).unwrap();
     board.stop_gait().unwrap();
     board.sleep(Duration::from_millis(10)).unwrap();

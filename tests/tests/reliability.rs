@@ -206,7 +206,7 @@ suite! {
     /// re-handshakes and restarts the gait, which runs on schedule again.
     case brownout_mid_gait_emulator_only(t) [sim] with TargetOptions::default() => {
         let b = t.board();
-        let gait = meshworm_driver::gait::short_wave(5, 2500, 200, Duty::FULL, meshworm_protocol::Direction::Forward, None);
+        let gait = meshworm_driver::gait::PAPER_SHORT_WAVE;
         b.start_gait(&gait)?;
         b.sleep(ms(3100))?; // cycle 2, slot 1: segment 1 is mid-pulse
         let reset_at = {
