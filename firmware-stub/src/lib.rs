@@ -168,8 +168,8 @@ pub mod duplicates;
 mod firmware;
 pub mod gait;
 pub mod hal;
-/// The heat account (the protocol's [`heat`](meshworm_protocol::heat): the law shared by the
-/// board, which keeps it, and hosts, which plan within the budget).
+/// The heat account: the protocol's `heat` module, the law shared by the board, which keeps
+/// it, and hosts, which plan within the budget.
 pub use meshworm_protocol::heat;
 pub mod thermal;
 pub mod time;

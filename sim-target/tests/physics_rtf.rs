@@ -43,20 +43,22 @@ fn print_physics_real_time_factor() {
     }
 }
 
-/// The firmware's I²t account (docs/architecture.md): integrates duty²·dt, leaks with τ, a
-/// start that would exceed the budget is refused and reaching it cuts. Modelled here only to
-/// find the worst case the interlock permits.
-fn interlock_worst_case(budget_ms: f64, tau_ms: f64, seconds: f64) -> (f64, f64) {
+/// The firmware's I²t account (the protocol's `heat`, which the board keeps): a tick that
+/// would take it past the budget is not driven. Stepped here tick by tick only to find the
+/// worst case the interlock permits.
+fn interlock_worst_case(budget_ms: u16, tau_ms: u16, seconds: f64) -> (f64, f64) {
+    use meshworm_protocol::heat::{HEAT_ONE_MS, heat_after};
     let scene = Scene::builtin("segment-bench").unwrap();
     let mut world = World::new(&scene, 1).unwrap();
-    let mut account = 0.0_f64;
+    let budget = u32::from(budget_ms) * HEAT_ONE_MS;
+    let mut account = 0u32;
     let mut peak_mesh = 0.0_f64;
     let dt = 1e-3;
     let steps = (seconds / dt) as usize;
     for k in 0..steps {
-        let on = account + 1.0 <= budget_ms;
+        let on = heat_after(account, 1000, 1, tau_ms) <= budget;
         let duty: f64 = if on { 1.0 } else { 0.0 };
-        account = account * (-1.0 / tau_ms).exp() + duty * duty;
+        account = heat_after(account, if on { 1000 } else { 0 }, 1, tau_ms);
         world.advance((k + 1) as f64 * dt, &[duty]).unwrap();
         peak_mesh = peak_mesh.max(world.truth().segments[0].mesh_temperature_c);
     }
@@ -83,11 +85,11 @@ fn print_interlock_thermal_figures() {
             t.mesh_temperature_max_c
         );
     }
-    let (w350, m350) = interlock_worst_case(350.0, 1000.0, 20.0);
+    let (w350, m350) = interlock_worst_case(350, 1000, 20.0);
     println!(
         "interlock worst case (budget 350 ms, τ 1000 ms, 400 mA): peak wire {w350:.0} °C, mesh {m350:.0} °C"
     );
-    let (w200, m200) = interlock_worst_case(200.0, 1000.0, 20.0);
+    let (w200, m200) = interlock_worst_case(200, 1000, 20.0);
     println!(
         "interlock worst case (budget 200 ms, τ 1000 ms, 400 mA): peak wire {w200:.0} °C, mesh {m200:.0} °C"
     );

@@ -220,6 +220,14 @@ fn spans_of(t: &Target, channel: usize) -> Option<Vec<gates::Span>> {
     })
 }
 
+/// The longest full-duty pulse a cold channel's heat account admits under `budget_ms` (the
+/// board's own law, the protocol's `heat`), ms.
+fn cold_full_duty_fit_ms(budget_ms: u16, tau_ms: u16) -> f64 {
+    use meshworm_protocol::heat::{HEAT_ONE_MS, ms_until_budget};
+    let budget = u32::from(budget_ms) * HEAT_ONE_MS;
+    f64::from(ms_until_budget(0, 1000, budget, u32::from(u16::MAX), tau_ms).unwrap_or(0))
+}
+
 fn short_wave(segments: u8, period_ms: u16, pulse_ms: u16, cycles: Option<u16>) -> Gait {
     meshworm_protocol::gait::short_wave(
         segments,
@@ -558,10 +566,8 @@ suite! {
         // is what binds — also on a board whose coil is not fully rested
         let limits = b.set_limits(&limits_with(t, |l| l.heat_budget_ms = 100))?;
         assert_eq!(limits.heat_budget_ms, 100);
-        // from cold, a full-duty pulse fits while τ(1 − e^(−t/τ)) ≤ budget
-        let tau = f64::from(t.heat_tau_ms());
-        let budget = f64::from(limits.heat_budget_ms);
-        let full_duty_limit_ms = -tau * (1.0 - budget / tau).ln();
+        // from cold, a full-duty pulse fits while the board's account stays within the budget
+        let full_duty_limit_ms = cold_full_duty_fit_ms(limits.heat_budget_ms, t.heat_tau_ms());
         let too_long = full_duty_limit_ms.ceil() as u64 + 5;
         println!("full-duty pulse from cold: {full_duty_limit_ms:.1} ms allowed by the budget; asking {too_long} ms");
         let refusal = assert_limit(b.pulse(0, ms(too_long), Duty::FULL), ErrorCode::LimitExceeded, LimitKind::HeatBudget, 100, "a single pulse from cold past the heat budget");
@@ -918,8 +924,7 @@ suite! {
         // heat budget, lowered to 100 ms (≈ 105 ms of full duty from cold): the on-time that fits
         b.set_limits(&limits_with(t, |l| l.heat_budget_ms = 100))?;
         let r = assert_limit(b.pulse(1, ms(150), Duty::FULL), ErrorCode::LimitExceeded, LimitKind::HeatBudget, 100, "past the heat budget");
-        let tau = f64::from(t.heat_tau_ms());
-        let cold_fit = -tau * (1.0 - 100.0 / tau).ln();
+        let cold_fit = cold_full_duty_fit_ms(100, t.heat_tau_ms());
         assert!(r.allowed > 0 && f64::from(r.allowed) <= cold_fit + 1.0, "{r}: a cold account fits {cold_fit:.1} ms");
         note(r);
         b.set_limits(&limits)?;

@@ -37,14 +37,16 @@ impl HallToRadius {
         }
         let rest_separation = 2.0 * mesh.rest_radius_m - hall.mount_offset_m;
         let rest_v = hall.sensitivity_v_per_t * hall.field_at_rest_t;
+        // V^(−1/3) at rest from the scene's rest field (not from a noisy reading)
+        let delta0 = rest_v.powf(-1.0 / 3.0);
         (rest_v > 0.0 && rest_separation > 0.0).then(|| HallToRadius {
             law: HallLaw {
                 adc_bits: 10, // the emulated board's ADC
                 reference_v: hall.adc_reference_v,
                 supply_v: hall.supply_v,
-                delta0: rest_v.powf(-1.0 / 3.0),
+                delta0,
             },
-            k: rest_separation * rest_v.cbrt(),
+            k: rest_separation / delta0,
             offset_m: hall.mount_offset_m,
         })
     }

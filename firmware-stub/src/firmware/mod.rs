@@ -165,7 +165,9 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
 
     /// Starts the firmware: every gate off, the limits of `config` (each clamped to its cap)
     /// in force, no session, and a [`Uplink::Booted`] event with `cause` queued. A gate error
-    /// here queues a [`TripReason::HardwareFault`] trip after the `Booted` event.
+    /// here queues a
+    /// [`TripReason::HardwareFault`](meshworm_protocol::TripReason::HardwareFault) trip after
+    /// the `Booted` event.
     ///
     /// After any reset but a power-on ([`ResetCause::BrownOut`], [`ResetCause::Watchdog`],
     /// [`ResetCause::External`]) the coils may still be hot from before the reset, and the
