@@ -7,11 +7,9 @@ use meshworm_protocol::{Direction, Duty};
 
 use super::Context;
 use crate::cli::{GaitArgs, GaitMode, GaitParams};
-use crate::output::Table;
-use crate::output::table::{num, rel_diff};
 
 pub use crate::experiments::gait::{GaitRun, GaitSpec, GaitSummary, duty_text, run_gait};
-pub use crate::output::gait::{finite, segment_table, summary_json};
+pub use crate::output::gait::{finite, gait_table, segment_table, summary_json};
 use crate::target::{Target, check_samples, summarize_events};
 use crate::{bail_usage, usage::usage};
 
@@ -149,61 +147,7 @@ pub fn run(ctx: &Context, args: &GaitArgs) -> Result<()> {
     ctx.out
         .say(format!("gait {} on {}", spec.describe(), run.target));
     ctx.out.say(segment_table(&run, &s));
-    let mut t = Table::new(&["quantity", "value", "source"]);
-    let truth_src = if run.truth.is_some() {
-        "ground truth (emulator)"
-    } else {
-        "n/a on a board (external tracking)"
-    };
-    t.row(&[
-        "δ mean (mm)".to_string(),
-        num(s.delta_truth_mean_mm, 2),
-        truth_src.to_string(),
-    ]);
-    t.row(&[
-        format!(
-            "distance over t = {:.1}–{:.1} s (mm)",
-            s.window_s.0, s.window_s.1
-        ),
-        num(s.distance_mm, 1),
-        truth_src.to_string(),
-    ]);
-    t.row(&[
-        "measured speed (mm/s)".to_string(),
-        num(s.speed_measured_mm_s, 2),
-        truth_src.to_string(),
-    ]);
-    t.row(&[
-        "eq. 6 speed δ·N_w·l_w·f (mm/s)".to_string(),
-        num(s.speed_theory_mm_s, 2),
-        "from the run's δ".to_string(),
-    ]);
-    t.row(&[
-        "measured vs eq. 6".to_string(),
-        rel_diff(s.speed_measured_mm_s, s.speed_theory_mm_s),
-        String::new(),
-    ]);
-    t.row(&[
-        "energy (J)".to_string(),
-        num(s.energy_j, 2),
-        truth_src.to_string(),
-    ]);
-    t.row(&[
-        "pulses".to_string(),
-        s.pulses.to_string(),
-        "board counters".to_string(),
-    ]);
-    t.row(&[
-        "energy per pulse (J)".to_string(),
-        num(s.energy_per_pulse_j, 2),
-        truth_src.to_string(),
-    ]);
-    t.row(&[
-        "hottest coil / mesh (°C)".to_string(),
-        format!("{} / {}", num(s.peak_coil_c, 0), num(s.peak_mesh_c, 0)),
-        truth_src.to_string(),
-    ]);
-    ctx.out.say(t);
+    ctx.out.say(gait_table(&run, &s));
     for e in summarize_events(&run.events) {
         ctx.out.say(format!("event: {e}"));
     }

@@ -7,15 +7,13 @@ use meshworm_protocol::Duty;
 use super::Context;
 use super::gait::{duty_from_fraction, duty_text};
 use crate::cli::{DriveArgs, PulseArgs};
-use crate::output::Table;
-use crate::output::table::num;
 use crate::target::{Target, summarize_events};
 use crate::{bail_usage, usage::usage};
 
 pub use crate::experiments::pulse::{
     PulseRun, PulseSpec, check_channel, duty_for_current, full_scale_a, heat_limited_ms, run_pulse,
 };
-pub use crate::output::pulse::pulse_json;
+pub use crate::output::pulse::{pulse_json, pulse_table};
 
 /// The drive of a pulse from `--duty` / `--current-ma`.
 pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>) -> Result<Duty> {
@@ -62,34 +60,7 @@ pub fn run(ctx: &Context, args: &PulseArgs) -> Result<()> {
     if ctx.out.is_json() {
         return ctx.out.json(&pulse_json(&run));
     }
-    let (peak, at) = run.peak();
-    let hall_peak = run
-        .hall_deflection()
-        .iter()
-        .map(|p| p.1)
-        .filter(|v| v.is_finite())
-        .fold(f64::NAN, f64::max);
-    let mut t = Table::new(&["quantity", "value"]);
-    t.row(&["target".to_string(), target.description.clone()]);
-    t.row(&[
-        "pulse".to_string(),
-        format!(
-            "{} ms at duty {} on channel {}",
-            spec.ms,
-            duty_text(duty),
-            spec.channel
-        ),
-    ]);
-    t.row(&["samples".to_string(), run.t_s.len().to_string()]);
-    t.row(&["peak hall δ (V^-1/3 units)".to_string(), num(hall_peak, 4)]);
-    t.row(&["peak contraction (mm)".to_string(), num(peak, 2)]);
-    t.row(&["at (s)".to_string(), num(at, 3)]);
-    t.row(&["energy (J)".to_string(), num(run.energy_total(), 3)]);
-    t.row(&[
-        "hottest coil (°C)".to_string(),
-        num(run.peak_temperature(), 1),
-    ]);
-    ctx.out.say(t);
+    ctx.out.say(pulse_table(&run, &target.description));
     for e in summarize_events(&run.events) {
         ctx.out.say(format!("event: {e}"));
     }

@@ -371,6 +371,15 @@ impl PulseRun {
             })
     }
 
+    /// The largest finite hall deflection of the record (units of V^(−1/3); NaN if none).
+    pub fn hall_peak(&self) -> f64 {
+        self.hall_deflection()
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .fold(f64::NAN, f64::max)
+    }
+
     /// Hottest coil temperature (°C), from the physics' running maximum.
     pub fn peak_temperature(&self) -> f64 {
         self.truth.as_ref().map_or(f64::NAN, |t| t.peak_wire_c)

@@ -3,9 +3,11 @@
 use anyhow::Result;
 use serde_json::{Value, json};
 
+use crate::experiments::gait::duty_text;
 use crate::experiments::pulse::PulseRun;
 use crate::output::gait::finite;
-use crate::output::{Csv, Output};
+use crate::output::table::num;
+use crate::output::{Csv, Output, Table};
 use crate::target::summarize_events;
 
 impl PulseRun {
@@ -44,12 +46,7 @@ impl PulseRun {
 /// The record as JSON.
 pub fn pulse_json(run: &PulseRun) -> Value {
     let (peak, at) = run.peak();
-    let hall = run.hall_deflection();
-    let hall_peak = hall
-        .iter()
-        .map(|p| p.1)
-        .filter(|v| v.is_finite())
-        .fold(f64::NAN, f64::max);
+    let hall_peak = run.hall_peak();
     json!({
         "channel": run.spec.channel,
         "pulse_ms": run.spec.ms,
@@ -65,4 +62,31 @@ pub fn pulse_json(run: &PulseRun) -> Value {
         "other_channels_seen_on": run.other_channels_seen_on(),
         "events": summarize_events(&run.events),
     })
+}
+
+/// The record as a table (on `target`).
+pub fn pulse_table(run: &PulseRun, target: &str) -> Table {
+    let (peak, at) = run.peak();
+    let hall_peak = run.hall_peak();
+    let mut t = Table::new(&["quantity", "value"]);
+    t.row(&["target".to_string(), target.to_string()]);
+    t.row(&[
+        "pulse".to_string(),
+        format!(
+            "{} ms at duty {} on channel {}",
+            run.spec.ms,
+            duty_text(run.spec.duty),
+            run.spec.channel
+        ),
+    ]);
+    t.row(&["samples".to_string(), run.t_s.len().to_string()]);
+    t.row(&["peak hall δ (V^-1/3 units)".to_string(), num(hall_peak, 4)]);
+    t.row(&["peak contraction (mm)".to_string(), num(peak, 2)]);
+    t.row(&["at (s)".to_string(), num(at, 3)]);
+    t.row(&["energy (J)".to_string(), num(run.energy_total(), 3)]);
+    t.row(&[
+        "hottest coil (°C)".to_string(),
+        num(run.peak_temperature(), 1),
+    ]);
+    t
 }
