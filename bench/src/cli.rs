@@ -45,7 +45,7 @@ pub struct GlobalArgs {
     /// Baud rate for --port (default 115200); with `serve`, overrides the scene's UART pacing.
     #[arg(long, value_name = "N", global = true, value_parser = args::baud)]
     pub baud: Option<u32>,
-    /// Run on the in-process emulator with this scene: a built-in name (`meshworm-sim scenes`
+    /// Run on the in-process emulator with this scene: a built-in name (`meshworm-bench scenes`
     /// lists them) or a scene TOML file. Without --port and --sim: the command's default scene
     /// (`paper`; `sweep` and `calibrate`: `segment-bench`).
     #[arg(long, value_name = "SCENE|FILE", global = true, value_parser = args::scene)]
@@ -81,6 +81,8 @@ pub enum Command {
     Ports,
     /// Handshake, board info and limits.
     Info,
+    /// List the built-in scenes (`--sim NAME`) with their channels and active models.
+    Scenes,
     /// One pulse on a channel and the hall deflection response over time.
     Pulse(PulseArgs),
     /// Run a gait (short-wave, long-wave or custom) and summarise it.
@@ -315,8 +317,21 @@ pub struct ServeArgs {
     /// Stop after this many seconds of wall time (default: until Ctrl-C).
     #[arg(long, value_name = "S", value_parser = args::positive)]
     pub for_s: Option<f64>,
-    /// Film the body with the emulated camera (15 fps) and write its marker track (CSV, board
+    /// Film the body with the emulated camera and write its marker track (CSV, board
     /// clock; docs/recording.md) to FILE while serving.
     #[arg(long, value_name = "FILE")]
     pub camera: Option<PathBuf>,
+    /// Camera frame rate (with --camera).
+    #[arg(long, value_name = "FPS", default_value_t = 15.0, value_parser = args::positive)]
+    pub camera_fps: f64,
+    /// Camera pixel size on the body's plane, in mm (with --camera).
+    #[arg(long, value_name = "MM", default_value_t = 0.125, value_parser = args::positive)]
+    pub camera_pixel_mm: f64,
+    /// Camera noise per marker coordinate, in pixels (with --camera).
+    #[arg(long, value_name = "PX", default_value_t = 0.5)]
+    pub camera_noise_px: f64,
+    /// Also stop when standard input reaches end of file (for a parent process that owns
+    /// the server's stdin).
+    #[arg(long)]
+    pub exit_on_stdin_eof: bool,
 }

@@ -18,16 +18,17 @@
 //! Every wait is written in the transport's time ([`Meshworm::sleep`]): the same application
 //! code runs against a board in wall time and against the emulator in virtual time.
 //!
-//! Hardware-only applications build with `default-features = false` and do not compile the
-//! emulator. An application needs this one dependency (the protocol types are re-exported as
+//! By default the driver does not compile the emulator: hardware-only applications get the
+//! serial link alone, and tests or apps that run the emulator enable feature `sim`.
+//! An application needs this one dependency (the protocol types are re-exported as
 //! [`protocol`], the emulator as `emulator` with feature `sim`):
 //!
 //! ```toml
 //! [dependencies]
-//! # the driver with the in-process emulator (feature `sim`, on by default)
+//! # hardware only (the default: no emulator, no nalgebra, clap or toml):
 //! meshworm-driver = { path = "../meshworm/driver" }
-//! # or, for hardware only:
-//! # meshworm-driver = { path = "../meshworm/driver", default-features = false }
+//! # or with the in-process emulator (feature `sim`):
+//! # meshworm-driver = { path = "../meshworm/driver", features = ["sim"] }
 //! ```
 //!
 //! Drive levels are [`protocol::Duty`] values, built from a fraction of full drive

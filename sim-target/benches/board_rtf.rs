@@ -10,9 +10,14 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshworm_protocol::Request;
-use meshworm_sim::host::{GaitKind, SimHost, gait_for, measure_rtf};
+use meshworm_sim::host::{GaitKind, gait_for};
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{Sim, shared};
+
+// the driver's request/reply loop, as the board's tests use it
+#[path = "../tests/host_support/mod.rs"]
+mod host_support;
+use host_support::SimHost;
 
 const SCENES: [&str; 3] = ["paper", "worm-100", "stiff"];
 const SIMULATED: Duration = Duration::from_secs(5);
@@ -20,13 +25,16 @@ const SIMULATED: Duration = Duration::from_secs(5);
 fn rtf(c: &mut Criterion) {
     for name in SCENES {
         let scene = Scene::builtin(name).unwrap();
-        match measure_rtf(&scene, 0, Duration::from_secs(25)) {
-            Ok(r) => println!(
-                "rtf {name:<10} {:>10.0} x ({:?} simulated in {:?})",
-                r.factor(),
-                r.simulated,
-                r.wall
-            ),
+        let wall = std::time::Instant::now();
+        match host_support::run_gait(&scene, 0, Some(GaitKind::Short), Duration::from_secs(25)) {
+            Ok(r) => {
+                let simulated = r.end.time_s - r.start.time_s;
+                let wall = wall.elapsed();
+                println!(
+                    "rtf {name:<10} {:>10.0} x ({simulated:.1} s simulated in {wall:?})",
+                    simulated / wall.as_secs_f64().max(1e-9)
+                );
+            }
             Err(e) => println!("rtf {name:<10} failed: {e}"),
         }
     }

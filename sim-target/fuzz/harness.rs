@@ -30,7 +30,7 @@ pub enum Outcome {
     Ran,
 }
 
-/// Loads `text` as a scene file as `meshworm-sim serve --scene FILE` would.
+/// Loads `text` as a scene file as `meshworm-bench --sim FILE serve` would.
 ///
 /// # Errors
 /// A violated contract (the fuzz target panics on it): an error without a message, or an

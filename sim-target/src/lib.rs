@@ -7,8 +7,8 @@
 //! * [`Sim`] ([`board`]): the board — firmware + emulated peripherals + physics — advanced in
 //!   virtual time; ground truth through [`Sim::truth`], never through the protocol.
 //! * [`SimPort`] ([`link`]): the in-process byte link; reads wait in virtual time.
-//! * [`serve`]: the PTY server behind `meshworm-sim serve`.
-//! * [`host`]: a minimal protocol host for the CLI, benchmarks and tests.
+//! * [`serve`]: the PTY server behind `meshworm-bench serve`.
+//! * [`host`]: the paper's gaits for a scene (the request/reply loop is the driver's).
 //! * [`uart`], [`clock`]: the UART pacing model and virtual time.
 //! * [`camera`]: the emulated camera (marker track at 15 fps, from the ground truth).
 //! * [`scene`], [`physics`], [`numerics`]: what is simulated and how.

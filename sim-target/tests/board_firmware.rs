@@ -11,7 +11,8 @@ use meshworm_protocol::{
     ResetCause, SCHEMA_HASH, UPLINK_FRAME_MAX, Uplink, encode_frame,
 };
 use meshworm_sim::clock::NS_PER_TICK;
-use meshworm_sim::host::SimHost;
+mod host_support;
+use host_support::SimHost;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{Sim, SimPort, shared};

@@ -1,208 +1,137 @@
-//! Done-when 5: `meshworm-sim serve` creates a PTY that a host opens with `serialport` exactly as
-//! a real board, and a Hello exchange completes over it (twice: the server survives a host
-//! closing the port and opening it again).
+//! The PTY server ([`meshworm_sim::serve::PtyServer`], behind `meshworm-bench serve`) gives a
+//! pseudo-terminal that a host opens with `serialport` exactly as a real board, and a session
+//! opens over it through the driver (twice: the server survives a host closing the port and
+//! opening it again).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
 
-use meshworm_protocol::{
-    Decoder, Hello, PROTOCOL_VERSION, REQUEST_FRAME_MAX, Request, SCHEMA_HASH, UPLINK_FRAME_MAX,
-    Uplink, encode_frame,
+use meshworm_driver::Meshworm;
+use meshworm_protocol::{PROTOCOL_VERSION, SCHEMA_HASH};
+use meshworm_sim::scene::Scene;
+use meshworm_sim::serve::{
+    LoadSceneError, PtyServer, ServeError, ServeOptions, ServeSummary, load_scene,
 };
 
 struct Server {
-    child: Child,
     path: String,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Result<ServeSummary, ServeError>>>,
+}
+
+impl Server {
+    fn finish(mut self) -> ServeSummary {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.take().unwrap().join().unwrap().unwrap()
+    }
 }
 
 impl Drop for Server {
     fn drop(&mut self) {
-        // closing stdin asks the server to stop (--exit-on-stdin-eof); kill if it does not
-        drop(self.child.stdin.take());
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
         }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
     }
 }
 
-fn start_server(args: &[&str]) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_meshworm-sim"))
-        .args(["serve", "--exit-on-stdin-eof"])
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn meshworm-sim serve");
-    let stdout = child.stdout.take().unwrap();
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line).unwrap();
-    let path = line
-        .trim()
-        .strip_prefix("pty: ")
-        .expect("first line is `pty: PATH`")
-        .to_owned();
+fn start_server(scene: &str, options: &ServeOptions) -> Server {
+    let mut server = PtyServer::open(&Scene::builtin(scene).unwrap(), options).unwrap();
+    let path = server.path().to_owned();
     assert!(path.starts_with("/dev/"), "{path}");
-    Server { child, path }
-}
-
-/// Sends Hello with `seq` and waits (wall time, generous) for the HelloReply.
-fn hello_round_trip(port: &mut dyn serialport::SerialPort, seq: u16) -> Uplink {
-    let hello = Request::Hello(Hello {
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-    });
-    let mut frame = [0u8; REQUEST_FRAME_MAX];
-    let n = encode_frame(seq, &hello, &mut frame).unwrap();
-    port.write_all(&frame[..n]).unwrap();
-    port.flush().unwrap();
-    let mut decoder = Decoder::<UPLINK_FRAME_MAX>::new();
-    let mut buf = [0u8; 256];
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(10) {
-        match port.read(&mut buf) {
-            Ok(n) => {
-                for &b in &buf[..n] {
-                    if let Some(Ok(env)) = decoder.push::<Uplink>(b)
-                        && env.seq == seq
-                        && env.body.is_reply()
-                    {
-                        return env.body;
-                    }
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) => panic!("read: {e}"),
-        }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let thread = std::thread::spawn(move || server.run(&flag));
+    Server {
+        path,
+        stop,
+        thread: Some(thread),
     }
-    panic!("no HelloReply within 10 s");
 }
 
 #[test]
-fn serve_paper_hello_over_pty_with_serialport() {
-    let server = start_server(&["--scene", "paper"]);
-    let wall = Instant::now();
+fn served_paper_board_opens_a_session_over_pty_with_serialport() {
+    let server = start_server("paper", &ServeOptions::default());
     {
-        let mut port = serialport::new(&server.path, 115_200)
-            .timeout(Duration::from_millis(50))
+        let board = Meshworm::builder()
+            .port(&server.path)
+            .baud(115_200)
             .open()
             .expect("open the PTY like a real board");
-        match hello_round_trip(port.as_mut(), 1) {
-            Uplink::HelloReply(info) => {
-                assert_eq!(info.protocol_version, PROTOCOL_VERSION);
-                assert_eq!(info.schema_hash, SCHEMA_HASH);
-                assert!(info.channels >= 5, "paper board has ≥ 5 channels: {info:?}");
-            }
-            other => panic!("expected HelloReply, got {other:?}"),
-        }
-        eprintln!("PTY Hello round trip (incl. open): {:?}", wall.elapsed());
+        let info = board.info();
+        assert_eq!(info.protocol_version, PROTOCOL_VERSION);
+        assert_eq!(info.schema_hash, SCHEMA_HASH);
+        assert!(info.channels >= 5, "paper board has ≥ 5 channels: {info:?}");
     }
     // the host closed the port; the server keeps the slave alive, a new host can open it again
-    let mut port = serialport::new(&server.path, 115_200)
-        .timeout(Duration::from_millis(50))
+    let board = Meshworm::builder()
+        .port(&server.path)
         .open()
         .expect("reopen the PTY");
-    assert!(matches!(
-        hello_round_trip(port.as_mut(), 2),
-        Uplink::HelloReply(_)
-    ));
+    board.heartbeat().unwrap();
+    drop(board);
+    let summary = server.finish();
+    assert!(summary.bytes_in > 0 && summary.bytes_out > 0, "{summary:?}");
 }
 
 #[test]
-fn serve_rejects_bad_flags_and_scenes_with_one_line() {
-    for args in [
-        &["serve", "--scene", "no-such-scene"][..],
-        &["serve", "--speed", "0"][..],
-        &["serve", "--baud", "0"][..],
-        &["run", "--scene", "/nonexistent/scene.toml"][..],
-    ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_meshworm-sim"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(!out.status.success(), "{args:?} must fail");
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(
-            stderr.trim().lines().count(),
-            1,
-            "{args:?}: one error line, got {stderr}"
-        );
-        assert!(!stderr.contains("panicked"), "{stderr}");
-        assert!(out.stdout.is_empty(), "{args:?}: nothing on stdout");
-    }
-}
-
-#[test]
-fn serve_stops_after_its_virtual_duration() {
-    let out = Command::new(env!("CARGO_BIN_EXE_meshworm-sim"))
-        .args([
-            "serve",
-            "--scene",
-            "pins-only",
-            "--speed",
-            "100",
-            "--seconds",
-            "2",
-        ])
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(stdout.lines().count(), 1);
-    assert!(stdout.starts_with("pty: /dev/"), "{stdout}");
-}
-
-#[test]
-fn serve_exits_cleanly_on_sigint() {
-    stops_cleanly_on("-INT");
-}
-
-#[test]
-fn serve_exits_cleanly_on_sigterm() {
-    stops_cleanly_on("-TERM");
-}
-
-fn stops_cleanly_on(signal: &str) {
-    let mut server = start_server(&["--scene", "pins-only"]);
-    let pid = server.child.id().to_string();
-    let status = Command::new("kill").args([signal, &pid]).status().unwrap();
-    assert!(status.success());
-    let t0 = Instant::now();
-    loop {
-        if let Some(status) = server.child.try_wait().unwrap() {
-            assert!(status.success(), "exit status after {signal}: {status:?}");
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "server did not stop on {signal}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-#[test]
-fn serve_paced_at_9600_baud_still_answers_hello() {
-    let server = start_server(&["--scene", "pins-only", "--baud", "9600", "--seed", "3"]);
-    let mut port = serialport::new(&server.path, 9600)
-        .timeout(Duration::from_millis(50))
+fn served_board_paced_at_9600_baud_still_opens_a_session() {
+    let options = ServeOptions {
+        seed: 3,
+        baud: Some(9600),
+        ..ServeOptions::default()
+    };
+    let server = start_server("pins-only", &options);
+    let board = Meshworm::builder()
+        .port(&server.path)
+        .baud(9600)
+        .timeout(Duration::from_millis(500))
         .open()
         .expect("open the PTY");
+    board.heartbeat().unwrap();
+}
+
+#[test]
+fn server_refuses_bad_options_and_scenes() {
+    let scene = Scene::builtin("pins-only").unwrap();
+    let speed = ServeOptions {
+        speed: 0.0,
+        ..ServeOptions::default()
+    };
     assert!(matches!(
-        hello_round_trip(port.as_mut(), 5),
-        Uplink::HelloReply(_)
+        PtyServer::open(&scene, &speed),
+        Err(ServeError::BadSpeed(s)) if s == 0.0
     ));
+    let baud = ServeOptions {
+        baud: Some(0),
+        ..ServeOptions::default()
+    };
+    assert!(matches!(
+        PtyServer::open(&scene, &baud),
+        Err(ServeError::BadBaud)
+    ));
+    assert!(matches!(
+        load_scene("no-such-scene"),
+        Err(LoadSceneError::Unknown { .. })
+    ));
+    assert!(matches!(
+        load_scene("/nonexistent/scene.toml"),
+        Err(LoadSceneError::Unknown { .. })
+    ));
+}
+
+#[test]
+fn server_stops_after_its_virtual_duration() {
+    let options = ServeOptions {
+        speed: 100.0,
+        duration: Some(Duration::from_secs(2)),
+        ..ServeOptions::default()
+    };
+    let mut server = PtyServer::open(&Scene::builtin("pins-only").unwrap(), &options).unwrap();
+    let summary = server.run(&AtomicBool::new(false)).unwrap();
+    assert_eq!(summary.virtual_time, Duration::from_secs(2));
+    assert!(summary.damage.is_empty());
 }

@@ -6,7 +6,9 @@
 use std::time::Duration;
 
 use meshworm_protocol::Uplink;
-use meshworm_sim::host::{GaitKind, run_gait};
+mod host_support;
+use host_support::run_gait;
+use meshworm_sim::host::GaitKind;
 use meshworm_sim::scene::Scene;
 
 #[test]

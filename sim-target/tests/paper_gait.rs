@@ -10,7 +10,8 @@
 use std::time::Duration;
 
 use meshworm_protocol::{Direction, Duty, Gait, Request, TripReason, Uplink};
-use meshworm_sim::host::SimHost;
+mod host_support;
+use host_support::SimHost;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{Sim, shared};

@@ -25,7 +25,8 @@ use meshworm_protocol::{
     ChannelSelect, ClosedLoopPulse, Direction, Duty, Gait, Limits, Pulse, Request, ResetCause,
     Uplink,
 };
-use meshworm_sim::host::SimHost;
+mod host_support;
+use host_support::SimHost;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{Sim, shared};

@@ -11,6 +11,7 @@ pub mod perf;
 pub mod ports;
 pub mod pulse;
 pub mod replay;
+pub mod scenes;
 pub mod serve;
 pub mod speed;
 pub mod sweep;
@@ -41,6 +42,7 @@ impl Command {
         match self {
             Command::Ports => "ports",
             Command::Info => "info",
+            Command::Scenes => "scenes",
             Command::Pulse(_) => "pulse",
             Command::Gait(_) => "gait",
             Command::Sweep(_) => "sweep",
@@ -150,6 +152,7 @@ fn dispatch(ctx: &Context, command: &Command) -> Result<()> {
     match command {
         Command::Ports => ports::run(ctx),
         Command::Info => info::run(ctx),
+        Command::Scenes => scenes::run(ctx),
         Command::Pulse(args) => pulse::run(ctx, args),
         Command::Gait(args) => gait::run(ctx, args),
         Command::Sweep(args) => sweep::run(ctx, args),

@@ -2,6 +2,7 @@
 //! another bench can open it with `--port`.
 
 use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
@@ -11,6 +12,10 @@ use serde_json::json;
 use super::Context;
 use crate::cli::ServeArgs;
 use crate::{interrupt, target};
+
+/// Set when standard input closed with `--exit-on-stdin-eof` (the server's stop then is not an
+/// interruption).
+static STDIN_CLOSED: AtomicBool = AtomicBool::new(false);
 
 /// Runs `serve`.
 pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
@@ -43,7 +48,11 @@ pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
     };
     let mut server = PtyServer::open(&scene, &options).context("cannot start the PTY server")?;
     if let Some(path) = &args.camera {
-        let spec = meshworm_sim::camera::CameraSpec::default();
+        let spec = meshworm_sim::camera::CameraSpec {
+            fps: args.camera_fps,
+            pixel_m: args.camera_pixel_mm / 1000.0,
+            noise_px: args.camera_noise_px,
+        };
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
         let source = format!(
@@ -66,19 +75,33 @@ pub fn run(ctx: &Context, args: &ServeArgs) -> Result<()> {
         "serving scene `{}` at speed ×{}; Ctrl-C stops",
         scene.name, args.speed
     ));
+    if args.exit_on_stdin_eof {
+        // end of input stops the server as Ctrl-C does
+        std::thread::spawn(|| {
+            let mut sink = Vec::new();
+            let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut sink);
+            STDIN_CLOSED.store(true, Ordering::SeqCst);
+            interrupt::flag().store(true, Ordering::SeqCst);
+        });
+    }
     let summary = server
         .run(interrupt::flag())
         .context("the PTY server failed")?;
     ctx.out.note(format!(
-        "served {:.1} s of virtual time: {} bytes in, {} out, {} dropped",
+        "served {:.1} s of virtual time: {} bytes in, {} out, {} dropped; max lag behind the \
+         pace {:.3} s",
         summary.virtual_time.as_secs_f64(),
         summary.bytes_in,
         summary.bytes_out,
-        summary.bytes_dropped
+        summary.bytes_dropped,
+        summary.max_lag.as_secs_f64()
     ));
     // damage is never silent: `main` prints it and exits non-zero
     target::record_damage(&format!("served scene `{}`", scene.name), &summary.damage);
-    // The emulated board is dropped with the server: nothing stays on.
-    interrupt::check()?;
+    // The emulated board is dropped with the server: nothing stays on. A closed stdin
+    // (--exit-on-stdin-eof) is a normal end, not an interruption.
+    if !STDIN_CLOSED.load(Ordering::SeqCst) {
+        interrupt::check()?;
+    }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! Marker-track CSV import: a camera's marker positions into a recording, aligned in time.
 //!
-//! The format (docs/recording.md; `meshworm-sim serve --camera` writes it):
+//! The format (docs/recording.md; `meshworm-bench serve --camera` writes it):
 //!
 //! ```text
 //! # meshworm marker track v1        ← optional comment lines `# key: value`

@@ -235,7 +235,7 @@ fn with_pty_server<R>(
 /// echo of the same frame sizes, measured *interleaved* in `blocks` alternating blocks of
 /// `count / blocks` round trips so that both see the same machine load; each side's rate is
 /// that of its fastest block (the least disturbed by other processes). The server's virtual time runs `speed` × the wall clock
-/// (1 = `meshworm-sim serve`'s default; a higher speed shortens the wait for the firmware's
+/// (1 = `meshworm-bench serve`'s default; a higher speed shortens the wait for the firmware's
 /// next 1 ms tick). Returns the driver rows and the echo rows.
 ///
 /// # Errors

@@ -9,7 +9,7 @@ use meshworm_driver::{Meshworm, SerialTransport, SimTransport, Transport};
 /// Where to connect.
 #[derive(Debug, clap::Args)]
 pub struct Target {
-    /// Serial port of a real board (or of `meshworm-sim serve`); without it the built-in
+    /// Serial port of a real board (or of `meshworm-bench serve`); without it the built-in
     /// emulator runs in-process.
     #[arg(long)]
     pub port: Option<String>,
