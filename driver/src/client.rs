@@ -94,6 +94,16 @@ pub enum Event {
     Reconnected(Gap),
 }
 
+/// What [`Meshworm::raw_exchange`] saw.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub struct RawExchange {
+    /// The reply echoing the awaited sequence number, if it came in time.
+    pub reply: Option<Uplink>,
+    /// Every byte received meanwhile (the reply's frame included).
+    pub bytes: Vec<u8>,
+}
+
 /// The state of the session.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SessionState {
@@ -558,7 +568,7 @@ impl<T: Transport> Inner<T> {
                 if now >= deadline {
                     break;
                 }
-                if let Some(reply) = self.read_once(deadline - now, Some(seq))? {
+                if let Some(reply) = self.read_once(deadline - now, Some(seq), None)? {
                     self.stats.replies += 1;
                     if let Uplink::Refused(_) = reply {
                         self.stats.refused += 1;
@@ -586,18 +596,52 @@ impl<T: Transport> Inner<T> {
         })
     }
 
-    /// One `recv` of at most `wait`; handles every frame in it. Returns the reply to `awaiting`
-    /// if it came.
+    /// Sends `frame` as it is, once, and waits until `timeout` at most for the reply echoing
+    /// `seq`, keeping every byte received. Does not check the session.
+    fn raw_exchange(
+        &mut self,
+        frame: &[u8],
+        seq: Seq,
+        timeout: Duration,
+    ) -> Result<RawExchange, Error> {
+        if let Err(e) = self.transport.send(frame) {
+            return Err(self.transport_error(e));
+        }
+        self.stats.frames_sent += 1;
+        self.last_tx = self.transport.now();
+        let deadline = self.last_tx + timeout;
+        let mut bytes = Vec::new();
+        loop {
+            let now = self.transport.now();
+            if now >= deadline {
+                return Ok(RawExchange { reply: None, bytes });
+            }
+            if let Some(reply) = self.read_once(deadline - now, Some(seq), Some(&mut bytes))? {
+                self.stats.replies += 1;
+                return Ok(RawExchange {
+                    reply: Some(reply),
+                    bytes,
+                });
+            }
+        }
+    }
+
+    /// One `recv` of at most `wait`; handles every frame in it (and appends its bytes to
+    /// `received`). Returns the reply to `awaiting` if it came.
     fn read_once(
         &mut self,
         wait: Duration,
         awaiting: Option<Seq>,
+        received: Option<&mut Vec<u8>>,
     ) -> Result<Option<Uplink>, Error> {
         let mut buf = [0u8; 256];
         let n = match self.transport.recv(&mut buf, wait) {
             Ok(n) => n,
             Err(e) => return Err(self.transport_error(e)),
         };
+        if let Some(received) = received {
+            received.extend_from_slice(buf.get(..n).unwrap_or_default());
+        }
         let mut found = None;
         for &byte in buf.iter().take(n) {
             match self.decoder.push::<Uplink>(byte) {
@@ -773,7 +817,7 @@ impl<T: Transport> Inner<T> {
                 continue;
             }
             let wait = (deadline.min(next_beat) - now).min(SLEEP_SLICE);
-            if self.read_once(wait, None)?.is_some() {
+            if self.read_once(wait, None, None)?.is_some() {
                 self.stats.stale_replies += 1;
             }
         }
@@ -873,6 +917,23 @@ impl<T: Transport> Meshworm<T> {
     /// [`Error::Timeout`], [`Error::Disconnected`], [`Error::BoardReset`], [`Error::Io`].
     pub fn request(&self, request: &Request) -> Result<Uplink, Error> {
         self.call(request)
+    }
+
+    /// Sends `frame` exactly as given — any bytes, e.g. a hand-built, corrupt or foreign frame
+    /// that the typed methods never send — once (no retries), and waits at most `timeout`
+    /// (transport time) for a reply echoing `seq`. The bytes go through the client's one
+    /// request/reply loop: events and telemetry meanwhile are queued as always, and every byte
+    /// received is returned too. For raw protocol tests; the session is not checked.
+    ///
+    /// # Errors
+    /// [`Error::Disconnected`] and [`Error::Io`] from the link.
+    pub fn raw_exchange(
+        &self,
+        frame: &[u8],
+        seq: Seq,
+        timeout: Duration,
+    ) -> Result<RawExchange, Error> {
+        self.lock().raw_exchange(frame, seq, timeout)
     }
 
     /// Feeds the watchdog now.
@@ -1143,7 +1204,7 @@ impl<T: Transport> Meshworm<T> {
     /// Link errors.
     pub fn poll(&self) -> Result<(), Error> {
         let mut inner = self.lock();
-        if inner.read_once(Duration::ZERO, None)?.is_some() {
+        if inner.read_once(Duration::ZERO, None, None)?.is_some() {
             inner.stats.stale_replies += 1;
         }
         Ok(())

@@ -62,8 +62,8 @@ mod transport;
 pub use client::reconnect;
 pub use client::{
     Builder, DEFAULT_EVENT_CAPACITY, DEFAULT_RETRIES, DEFAULT_TELEMETRY_CAPACITY, DEFAULT_TIMEOUT,
-    Event, Gap, GapCause, LinkStats, MAX_RETRIES, Meshworm, ReconnectPolicy, SessionState,
-    TelemetryItem,
+    Event, Gap, GapCause, LinkStats, MAX_RETRIES, Meshworm, RawExchange, ReconnectPolicy,
+    SessionState, TelemetryItem,
 };
 pub use error::{ConnectError, Error, ProtocolError};
 pub use faulty::{CutMode, FaultConfig, FaultDirections, FaultHandle, FaultStats, FaultyLink};

@@ -325,7 +325,9 @@ fn reset_restarts_the_firmware_and_keeps_the_physics() {
         assert_eq!(s.resets(), 1);
         before
     };
-    host.sleep(Duration::from_millis(50)).ok(); // heartbeats get NoSession Nacks: fine
+    // the driver reads the Booted event and stops there (the session is gone): fine
+    host.sleep(Duration::from_millis(50)).ok();
+    lock_sim(&sim).advance(Duration::from_millis(50)).unwrap();
     assert!(
         host.events()
             .iter()

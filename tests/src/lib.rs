@@ -29,11 +29,13 @@ pub mod target;
 pub mod tolerance;
 pub mod wire;
 
+pub use meshworm_driver::RawExchange;
+
 use std::io::Write;
 
 pub use target::{
-    Board, Link, RawExchange, Target, TargetError, TargetKind, TargetOptions, board_port,
-    board_skip_line, seed_or,
+    Board, Link, Target, TargetError, TargetKind, TargetOptions, board_port, board_skip_line,
+    seed_or,
 };
 
 /// Serialises the board cases of one test process (there is one board).

@@ -15,10 +15,10 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use meshworm_driver::{
-    ConnectError, DEFAULT_BAUD, FaultConfig, FaultHandle, FaultyLink, Meshworm, SerialTransport,
-    SimTransport, Transport, TransportError,
+    ConnectError, DEFAULT_BAUD, FaultConfig, FaultHandle, FaultyLink, Meshworm, RawExchange,
+    SerialTransport, SimTransport, Transport, TransportError,
 };
-use meshworm_protocol::{Seq, Uplink};
+use meshworm_protocol::Seq;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::serve::{PtyServer, ServeError, ServeOptions, ServeSummary};
 use meshworm_sim::{SharedSim, Sim, SimError};
@@ -402,9 +402,10 @@ impl Target {
         meshworm_driver::thermal::ThermalModel::new(&self.board.provisioning()).ok()
     }
 
-    /// Sends raw bytes on the link (bypassing the client's framing) and reads until a reply
-    /// with sequence number `seq` arrives or `timeout` (transport time) elapses. Frames read
-    /// meanwhile are returned too (the client does not see them).
+    /// Sends raw bytes on the link (bypassing the client's framing, not its request/reply
+    /// loop: [`meshworm_driver::Meshworm::raw_exchange`]) and reads until a reply with
+    /// sequence number `seq` arrives or `timeout` (transport time) elapses. Every byte read
+    /// meanwhile is returned too; events among them are queued by the client as always.
     ///
     /// # Errors
     /// The link failed.
@@ -413,40 +414,8 @@ impl Target {
         bytes: &[u8],
         seq: Seq,
         timeout: Duration,
-    ) -> Result<RawExchange, TransportError> {
-        self.board.with_transport(|link| {
-            link.send(bytes)?;
-            let deadline = link.now() + timeout;
-            let mut received = Vec::new();
-            let mut buf = [0u8; 256];
-            let mut decoder: meshworm_protocol::Decoder<{ meshworm_protocol::UPLINK_FRAME_MAX }> =
-                meshworm_protocol::Decoder::new();
-            let mut frames = Vec::new();
-            loop {
-                let now = link.now();
-                if now >= deadline {
-                    return Ok(RawExchange {
-                        reply: None,
-                        frames,
-                        bytes: received,
-                    });
-                }
-                let n = link.recv(&mut buf, deadline - now)?;
-                for &byte in buf.iter().take(n) {
-                    received.push(byte);
-                    if let Some(Ok(envelope)) = decoder.push::<Uplink>(byte) {
-                        if envelope.body.is_reply() && envelope.seq == seq {
-                            return Ok(RawExchange {
-                                reply: Some(envelope.body),
-                                frames,
-                                bytes: received,
-                            });
-                        }
-                        frames.push(envelope);
-                    }
-                }
-            }
-        })
+    ) -> Result<RawExchange, meshworm_driver::Error> {
+        self.board.raw_exchange(bytes, seq, timeout)
     }
 
     /// Sends raw bytes on the link without waiting for anything.
@@ -466,18 +435,7 @@ impl Target {
         seq: Seq,
         request: &meshworm_protocol::Request,
         timeout: Duration,
-    ) -> Result<RawExchange, TransportError> {
+    ) -> Result<RawExchange, meshworm_driver::Error> {
         self.raw_exchange(&wire::request_frame(seq, request), seq, timeout)
     }
-}
-
-/// What [`Target::raw_exchange`] saw.
-#[derive(Debug, Clone, Default)]
-pub struct RawExchange {
-    /// The reply with the awaited sequence number, if it came.
-    pub reply: Option<Uplink>,
-    /// Other frames received before it.
-    pub frames: Vec<meshworm_protocol::Envelope<Uplink>>,
-    /// Every byte received.
-    pub bytes: Vec<u8>,
 }

@@ -37,7 +37,12 @@ pub fn run(ctx: &Context) -> Result<()> {
     for (name, scene) in &scenes {
         let channels = scene.board.channels.to_string();
         let models = scene.active_models().join(",");
-        table.row(&[name, channels.as_str(), models.as_str(), scene.description.as_str()]);
+        table.row(&[
+            name,
+            channels.as_str(),
+            models.as_str(),
+            scene.description.as_str(),
+        ]);
     }
     ctx.out.say(table);
     Ok(())

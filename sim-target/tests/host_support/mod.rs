@@ -126,9 +126,11 @@ pub fn run_gait(
     host.hello()?;
     let start = meshworm_sim::link::lock_sim(&sim).truth();
     let gait_reply = match kind {
-        Some(k) => Some(host.request(&Request::StartGait(meshworm_sim::host::gait_for(
-            scene, k, None,
-        )))?),
+        Some(k) => Some(
+            host.request(&Request::StartGait(meshworm_sim::host::gait_for(
+                scene, k, None,
+            )))?,
+        ),
         None => None,
     };
     host.sleep(duration)?;
