@@ -329,7 +329,7 @@ impl<T: Transport> Meshworm<T> {
     /// emergency stop).
     ///
     /// # Errors
-    /// As [`Builder::open`].
+    /// As [`Builder::open`](super::Builder::open).
     pub fn reconnect(&self) -> Result<BoardInfo, ConnectError> {
         let mut inner = self.lock();
         if matches!(inner.session, SessionState::Disconnected(_)) {

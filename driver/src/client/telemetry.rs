@@ -88,7 +88,7 @@ impl<T: Transport> Meshworm<T> {
     }
 
     /// Telemetry frames the host dropped because its ring was full (the board's own drops are
-    /// in [`Telemetry::dropped`] and [`Counters::telemetry_dropped`]).
+    /// in [`Telemetry::dropped`] and [`Counters::telemetry_dropped`](meshworm_protocol::Counters::telemetry_dropped)).
     pub fn telemetry_dropped(&self) -> u64 {
         self.lock().telemetry_dropped
     }
