@@ -38,6 +38,8 @@ pub fn summarize_events(events: &[Event]) -> Vec<String> {
             Event::Booted(boot) => (format!("board reset ({:?})", boot.cause), None),
             Event::Reconnected(gap) => (format!("session lost and reopened: {gap}"), None),
             Event::GaitDone(_) => continue,
+            // Event is #[non_exhaustive]: a kind this bench does not know yet still shows
+            other => (format!("{other:?}"), None),
         };
         let slot = match groups.iter().position(|g| g.0 == key) {
             Some(i) => i,

@@ -269,7 +269,10 @@ pub fn run(data: &[u8]) -> Result<Summary, String> {
                 .map(|_| ()),
             _ => {
                 if flags & 0x01 == 0 && client.session() != meshworm_driver::SessionState::Open {
-                    client.reconnect().map(|_| ()).map_err(Error::from)
+                    client
+                        .reconnect()
+                        .map(|_| ())
+                        .map_err(|e| Error::Reconnect(Box::new(e)))
                 } else {
                     Ok(())
                 }

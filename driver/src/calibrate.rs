@@ -46,6 +46,7 @@ use crate::transport::Transport;
 
 /// How a trial drives the coil.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum TrialDrive {
     /// An open-loop `Pulse` of `τ`.
     #[default]
@@ -161,15 +162,51 @@ const MAX_REFUSALS: u32 = 40;
 
 /// Why a calibration failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum CalibrationError {
     /// A board call failed.
-    #[error("board: {0}")]
+    #[error("a board call failed")]
     Board(#[from] Error),
-    /// The spec is unusable.
-    #[error("bad calibration spec: {0}")]
-    Spec(String),
+    /// A duration of the spec that must be positive is zero.
+    #[error("bad calibration spec: {field} must be > 0")]
+    ZeroDuration {
+        /// The spec's field (`t_max`, `step`, `gradient_step`).
+        field: &'static str,
+    },
+    /// No τ with its gradient trials τ ± h fits below the ceiling: the smallest of `t_max`,
+    /// the board's `max_on_ms` and its heat budget.
+    #[error(
+        "bad calibration spec: no room for τ ± {gradient_step_ms} ms below the ceiling of {ceiling_ms} ms \
+         (the smallest of t_max, the board's max on-time and its heat budget)"
+    )]
+    NoRoom {
+        /// The ceiling (ms).
+        ceiling_ms: f64,
+        /// The gradient step h (ms).
+        gradient_step_ms: f64,
+    },
+    /// A trial τ longer than the wire's 65 535 ms.
+    #[error("bad calibration spec: τ of {tau:?} exceeds 65535 ms")]
+    TauTooLong {
+        /// The τ asked for.
+        tau: Duration,
+    },
+    /// The board refused every trial length it was offered: its thermal protection or
+    /// max on-time leaves no room for τ ± h at this drive.
+    #[error(
+        "the board refuses pulses of {tau_ms:.0} ms at {duty} (its thermal protection or max \
+         on-time {max_on_ms} ms): no room for τ ± h"
+    )]
+    Refused {
+        /// The last refused trial (ms).
+        tau_ms: f64,
+        /// The drive level.
+        duty: meshworm_protocol::Duty,
+        /// The board's max on-time (ms).
+        max_on_ms: u16,
+    },
     /// A board call failed during the trial at `tau_ms`.
-    #[error("trial at {tau_ms} ms: {source}")]
+    #[error("trial at {tau_ms} ms failed")]
     Trial {
         /// The trial's τ.
         tau_ms: f64,
@@ -248,8 +285,8 @@ impl<T: Transport> Runner<'_, T> {
             channels_first: spec.channel,
         })?;
         let _stale = self.board.take_telemetry();
-        let tau_ms = u16::try_from(tau.as_millis())
-            .map_err(|_| CalibrationError::Spec("τ above 65 s".into()))?;
+        let tau_ms =
+            u16::try_from(tau.as_millis()).map_err(|_| CalibrationError::TauTooLong { tau })?;
         self.trials += 1;
         match spec.drive {
             TrialDrive::Pulse => {
@@ -364,19 +401,30 @@ fn run<T: Transport>(
 ) -> Result<Calibration, CalibrationError> {
     let info = board.info();
     let limits = board.limits();
-    if spec.t_max.is_zero() || spec.gradient_step.is_zero() || spec.step.is_zero() {
-        return Err(CalibrationError::Spec(
-            "t_max, step and gradient_step must be > 0".into(),
-        ));
+    for (field, value) in [
+        ("t_max", spec.t_max),
+        ("step", spec.step),
+        ("gradient_step", spec.gradient_step),
+    ] {
+        if value.is_zero() {
+            return Err(CalibrationError::ZeroDuration { field });
+        }
     }
     let h = spec.gradient_step.as_secs_f64() * 1e3;
     let lowest = h + 1.0;
-    let mut highest = (spec.t_max.as_secs_f64() * 1e3).min(f64::from(limits.max_on_ms)) - h - 1.0;
+    // The board's heat budget (full-duty-equivalent ms, docs/wire-format.md §8.5) admits at
+    // most `budget / duty` of on-time from cold: no trial longer than that is offered, so a
+    // lowered budget bounds τ instead of costing refused trials.
+    let heat_ceiling = f64::from(limits.heat_budget_ms) / f64::from(spec.duty.fraction()).max(1e-3);
+    let ceiling = (spec.t_max.as_secs_f64() * 1e3)
+        .min(f64::from(limits.max_on_ms))
+        .min(heat_ceiling);
+    let mut highest = ceiling - h - 1.0;
     if highest <= lowest {
-        return Err(CalibrationError::Spec(format!(
-            "no room for τ ± h in (0, min(t_max, max_on = {} ms))",
-            limits.max_on_ms
-        )));
+        return Err(CalibrationError::NoRoom {
+            ceiling_ms: ceiling,
+            gradient_step_ms: h,
+        });
     }
     let full_scale =
         u16::try_from((1u32 << u32::from(info.adc_bits.clamp(1, 16))) - 1).unwrap_or(u16::MAX);
@@ -418,10 +466,11 @@ fn run<T: Transport>(
         if let Some(t) = refused {
             highest = highest.min(t - h - margin);
             if highest <= lowest || runner.refusals > MAX_REFUSALS {
-                return Err(CalibrationError::Spec(format!(
-                    "the board refuses pulses of {t:.0} ms at {} (its thermal protection or max on-time {} ms): no room for τ ± h",
-                    spec.duty, limits.max_on_ms
-                )));
+                return Err(CalibrationError::Refused {
+                    tau_ms: t,
+                    duty: spec.duty,
+                    max_on_ms: limits.max_on_ms,
+                });
             }
             tau = tau.min(highest);
             continue;

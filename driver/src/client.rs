@@ -78,6 +78,7 @@ const MIN_HEARTBEAT: Duration = Duration::from_millis(5);
 
 /// An event from the board (everything but telemetry, which has its own ring).
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Event {
     /// An interlock switched a channel off.
     SafetyTrip(SafetyTrip),
@@ -107,6 +108,7 @@ pub struct RawExchange {
 
 /// The state of the session.
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum SessionState {
     /// Handshaken; calls go through.
     Open,
@@ -414,13 +416,12 @@ struct Inner<T: Transport> {
 fn unexpected(request: &'static str, reply: &Uplink) -> Error {
     Error::Protocol(ProtocolError::UnexpectedReply {
         request,
-        reply: format!("{reply:?}"),
+        reply: Box::new(reply.clone()),
     })
 }
 
-fn ms(duration: Duration, what: &str) -> Result<u16, Error> {
-    u16::try_from(duration.as_millis())
-        .map_err(|_| Error::InvalidArgument(format!("{what} of {duration:?} exceeds 65535 ms")))
+fn ms(duration: Duration, what: &'static str) -> Result<u16, Error> {
+    u16::try_from(duration.as_millis()).map_err(|_| Error::InvalidArgument { what, duration })
 }
 
 impl<T: Transport + 'static> Meshworm<T> {

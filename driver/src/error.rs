@@ -1,14 +1,64 @@
 //! The driver's errors: [`Error`] for calls on an open session, [`ConnectError`] for opening
-//! one.
+//! one, [`ProtocolError`] for frames and replies that do not fit the protocol, and
+//! [`ErrorKind`] for callers that branch on what kind of failure it was.
+//!
+//! Each error prints its own message once and gives its cause through
+//! [`std::error::Error::source`] (print the chain, e.g. with anyhow's `{:#}`, to see it all).
+//! [`Error`] and [`ConnectError`] do not convert into each other: a call whose lost session
+//! could not be opened again is an [`Error::Reconnect`] with the [`ConnectError`] as its source;
+//! a handshake that fails maps each failure of its exchanges onto its own [`ConnectError`]
+//! variant.
 
 use std::time::Duration;
 
-use meshworm_protocol::{EncodeError, ErrorCode, FrameError, Refusal, ResetCause, Seq};
+use meshworm_protocol::{EncodeError, ErrorCode, FrameError, Refusal, ResetCause, Seq, Uplink};
 
 use crate::transport::TransportError;
 
+/// What kind of failure an error is, for callers that branch on it (retry, reconnect, give
+/// up) without matching every variant: [`Error::kind`], [`ConnectError::kind`],
+/// [`TransportError::kind`].
+///
+/// ```
+/// use meshworm_driver::{Error, ErrorKind};
+/// let error = Error::Disconnected("unplugged".into());
+/// assert_eq!(error.kind(), ErrorKind::Disconnected);
+/// assert!(error.kind().is_link_loss());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// No answer in time (after every retry).
+    Timeout,
+    /// The link is gone; reconnect once it is back.
+    Disconnected,
+    /// The board reset; its session is gone.
+    BoardReset,
+    /// The board refused the request (an error code, or a named limit).
+    Refused,
+    /// Host and board speak different protocols.
+    VersionMismatch,
+    /// A frame or reply that does not fit the protocol.
+    Protocol,
+    /// The caller's arguments or options cannot be used.
+    InvalidArgument,
+    /// The transport failed otherwise (I/O, opening the port, the emulated board itself).
+    Transport,
+    /// The session was lost and ridden out; the request was not repeated.
+    Interrupted,
+}
+
+impl ErrorKind {
+    /// Whether the link or the session is gone (disconnect or board reset): the failures a
+    /// reconnect can cure.
+    pub fn is_link_loss(self) -> bool {
+        matches!(self, ErrorKind::Disconnected | ErrorKind::BoardReset)
+    }
+}
+
 /// Why a call on an open session failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// No reply with the request's sequence number arrived within the timeout, after every retry.
     /// The request may or may not have been executed (its reply may be the part that was lost);
@@ -33,7 +83,7 @@ pub enum Error {
     #[error("the board refused the request: {0}")]
     Limit(Refusal),
     /// A reply that makes no sense for the request, or a frame the driver could not build.
-    #[error("protocol error: {0}")]
+    #[error("protocol error")]
     Protocol(#[from] ProtocolError),
     /// The board reset during the session (a `Booted` event, or a `Nack(NoSession)`): its
     /// gait, subscription and lowered limits are gone. Every call fails with this until
@@ -44,15 +94,23 @@ pub enum Error {
         /// The reset cause from the `Booted` event, if it arrived.
         cause: Option<ResetCause>,
     },
-    /// An I/O error of the transport other than a disconnect.
-    #[error("transport I/O: {0}")]
-    Io(#[source] std::io::Error),
-    /// The arguments cannot be expressed on the wire (e.g. a pulse longer than 65 535 ms).
-    #[error("invalid argument: {0}")]
-    InvalidArgument(String),
-    /// A re-handshake failed.
-    #[error(transparent)]
-    Connect(#[from] Box<ConnectError>),
+    /// The transport failed other than by a disconnect (an I/O error, the emulated board's
+    /// physics, a session recorder that could not keep a frame).
+    #[error("the transport failed")]
+    Transport(#[source] TransportError),
+    /// The arguments cannot be expressed on the wire: a duration longer than the wire's
+    /// 65 535 ms.
+    #[error("invalid argument: {what} of {duration:?} exceeds 65535 ms")]
+    InvalidArgument {
+        /// What the duration is for (`"pulse"`, `"gait period"` …).
+        what: &'static str,
+        /// The duration asked for.
+        duration: Duration,
+    },
+    /// The session was lost, and the reconnect policy ([`crate::Builder::reconnect`]) could
+    /// not open a new one (e.g. another firmware version answered).
+    #[error("the lost session could not be opened again")]
+    Reconnect(#[source] Box<ConnectError>),
     /// The session was lost while this request was on its way (or before it was sent) and the
     /// reconnect policy ([`crate::Builder::reconnect`]) opened a new one. The request switches
     /// something on, so it was **not** sent again: it may have run before the gap, but nothing
@@ -85,47 +143,69 @@ impl Error {
             _ => None,
         }
     }
-}
 
-impl From<TransportError> for Error {
-    fn from(error: TransportError) -> Self {
-        match error {
-            TransportError::Disconnected(why) => Error::Disconnected(why),
-            TransportError::Io(e) => Error::Io(e),
-            TransportError::Open { path, reason } => {
-                Error::Disconnected(format!("cannot open {path}: {reason}"))
-            }
+    /// What kind of failure this is.
+    ///
+    /// ```
+    /// use meshworm_driver::{Error, ErrorKind};
+    /// use meshworm_driver::protocol::ErrorCode;
+    /// assert_eq!(Error::Refused(ErrorCode::Busy).kind(), ErrorKind::Refused);
+    /// ```
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Error::Timeout { .. } => ErrorKind::Timeout,
+            Error::Disconnected(_) => ErrorKind::Disconnected,
+            Error::Refused(_) | Error::Limit(_) => ErrorKind::Refused,
+            Error::Protocol(_) => ErrorKind::Protocol,
+            Error::BoardReset { .. } => ErrorKind::BoardReset,
+            Error::Transport(e) => e.kind(),
+            Error::InvalidArgument { .. } => ErrorKind::InvalidArgument,
+            Error::Reconnect(e) => e.kind(),
+            Error::Interrupted(_) => ErrorKind::Interrupted,
         }
     }
 }
 
-impl From<ConnectError> for Error {
-    fn from(error: ConnectError) -> Self {
-        Error::Connect(Box::new(error))
+impl From<TransportError> for Error {
+    /// A disconnect stays [`Error::Disconnected`] (what the session state says); any other
+    /// transport failure is [`Error::Transport`] with it as the source.
+    fn from(error: TransportError) -> Self {
+        match error {
+            TransportError::Disconnected(why) => Error::Disconnected(why),
+            other => Error::Transport(other),
+        }
     }
 }
 
 /// A reply or frame that does not fit the protocol.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ProtocolError {
     /// The board answered with a reply of the wrong kind.
-    #[error("unexpected reply to {request}: {reply}")]
+    #[error("unexpected reply to {request}: {reply:?}")]
     UnexpectedReply {
         /// The request's kind.
         request: &'static str,
-        /// The reply received (debug form).
-        reply: String,
+        /// The reply received.
+        reply: Box<Uplink>,
+    },
+    /// The board's `Sensors` reply holds no reading for the channel asked for.
+    #[error("the board's Sensors reply holds no reading for channel {channel}")]
+    MissingReading {
+        /// The hall channel asked for.
+        channel: u8,
     },
     /// The request could not be encoded (cannot happen for protocol types).
-    #[error("cannot encode the request: {0}")]
+    #[error("cannot encode the request")]
     Encode(#[from] EncodeError),
     /// A received frame was rejected.
-    #[error("bad frame: {0}")]
+    #[error("bad frame")]
     Frame(#[from] FrameError),
 }
 
 /// Why a session could not be opened.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ConnectError {
     /// Neither a transport nor a port was given to the builder.
     #[error("no transport: give the builder .transport(..) or .port(..)")]
@@ -139,7 +219,7 @@ pub enum ConnectError {
         reason: String,
     },
     /// The transport could not be opened or failed during the handshake.
-    #[error("transport: {0}")]
+    #[error("the transport failed during the handshake")]
     Transport(#[from] TransportError),
     /// Host and board speak different protocol versions or message schemas.
     #[error(
@@ -165,12 +245,37 @@ pub enum ConnectError {
         /// Hello frames sent.
         attempts: u32,
     },
-    /// The board refused the `Hello` for another reason.
-    #[error("the board refused the Hello: {0}")]
+    /// The board refused the `Hello` (or the `GetProvisioning` that completes the handshake).
+    #[error("the board refused the handshake: {0}")]
     Refused(ErrorCode),
-    /// The board answered the `Hello` with something else.
-    #[error("unexpected answer to Hello: {0}")]
-    Protocol(String),
+    /// The board answered the handshake with something that does not fit it.
+    #[error("the handshake failed")]
+    Protocol(#[source] ProtocolError),
+    /// The board reset in the middle of the handshake.
+    #[error("the board reset during the handshake")]
+    BoardReset,
+}
+
+impl ConnectError {
+    /// What kind of failure this is.
+    ///
+    /// ```
+    /// use meshworm_driver::{ConnectError, ErrorKind};
+    /// assert_eq!(ConnectError::NoTransport.kind(), ErrorKind::InvalidArgument);
+    /// ```
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            ConnectError::NoTransport | ConnectError::InvalidOption { .. } => {
+                ErrorKind::InvalidArgument
+            }
+            ConnectError::Transport(e) => e.kind(),
+            ConnectError::VersionMismatch { .. } => ErrorKind::VersionMismatch,
+            ConnectError::Timeout { .. } => ErrorKind::Timeout,
+            ConnectError::Refused(_) => ErrorKind::Refused,
+            ConnectError::Protocol(_) => ErrorKind::Protocol,
+            ConnectError::BoardReset => ErrorKind::BoardReset,
+        }
+    }
 }
 
 fn board_side(version: Option<u16>, hash: Option<u64>) -> String {
@@ -181,22 +286,6 @@ fn board_side(version: Option<u16>, hash: Option<u64>) -> String {
         (None, None) => "refused the Hello with Nack(VersionMismatch): its version and schema differ from the host's \
                          (the board does not report its own in a refusal)"
             .to_owned(),
-    }
-}
-
-impl ConnectError {
-    pub(crate) fn from_call(error: Error) -> ConnectError {
-        match error {
-            Error::Timeout {
-                waited, attempts, ..
-            } => ConnectError::Timeout { waited, attempts },
-            Error::Disconnected(why) => ConnectError::Transport(TransportError::Disconnected(why)),
-            Error::Io(e) => ConnectError::Transport(TransportError::Io(e)),
-            Error::Refused(code) => ConnectError::Refused(code),
-            Error::Limit(refusal) => ConnectError::Refused(refusal.code),
-            Error::Connect(inner) => *inner,
-            other => ConnectError::Protocol(other.to_string()),
-        }
     }
 }
 

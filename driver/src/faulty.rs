@@ -91,6 +91,7 @@ impl Default for FaultConfig {
 
 /// How a cut link behaves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum CutMode {
     /// Like an unplugged USB adapter: `send`, `recv` and `reopen` fail with
     /// [`TransportError::Disconnected`] until [`FaultHandle::repair`] (or the time given to

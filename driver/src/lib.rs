@@ -65,7 +65,7 @@ pub use client::{
     Event, Gap, GapCause, LinkStats, MAX_RETRIES, Meshworm, RawExchange, ReconnectPolicy,
     SessionState, TelemetryItem,
 };
-pub use error::{ConnectError, Error, ProtocolError};
+pub use error::{ConnectError, Error, ErrorKind, ProtocolError};
 pub use faulty::{CutMode, FaultConfig, FaultDirections, FaultHandle, FaultStats, FaultyLink};
 pub use hal::{RemoteChannel, RemoteError, RemoteHall};
 pub use serial::{DEFAULT_BAUD, SerialTransport};

@@ -134,7 +134,7 @@ fn is_disconnect(error: &std::io::Error) -> bool {
 fn map_open(path: &str, error: serialport::Error) -> TransportError {
     TransportError::Open {
         path: path.to_owned(),
-        reason: error.to_string(),
+        source: error,
     }
 }
 

@@ -9,12 +9,13 @@ use crate::transport::{Clock, Transport, TransportError};
 
 /// Why an emulated board could not be set up.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimSetupError {
     /// The scene could not be loaded.
-    #[error("scene: {0}")]
+    #[error("cannot load the scene")]
     Scene(#[from] SceneError),
     /// The board could not be built.
-    #[error("emulated board: {0}")]
+    #[error("cannot build the emulated board")]
     Sim(#[from] SimError),
 }
 
@@ -88,9 +89,9 @@ impl Transport for SimTransport {
     }
 
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
-        self.port.read(buf, timeout).map_err(|e| {
-            TransportError::Io(std::io::Error::other(format!("emulated board failed: {e}")))
-        })
+        self.port
+            .read(buf, timeout)
+            .map_err(TransportError::Emulator)
     }
 
     fn now(&self) -> Duration {

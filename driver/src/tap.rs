@@ -111,7 +111,7 @@ pub struct TappedFrame<'a> {
 }
 
 /// Why a tap could not take a frame (e.g. the recording's disk is full). The tapped transport
-/// turns it into [`TransportError::Io`], so the session fails loudly instead of losing data.
+/// turns it into [`TransportError::Tap`], so the session fails loudly instead of losing data.
 #[derive(Debug, thiserror::Error)]
 #[error("link tap: {0}")]
 pub struct TapError(pub String);
@@ -307,7 +307,7 @@ impl<T: Transport, P: Tap> Tapped<T, P> {
 }
 
 fn tap_failed(error: TapError) -> TransportError {
-    TransportError::Io(std::io::Error::other(error.to_string()))
+    TransportError::Tap(error)
 }
 
 impl<T: Transport, P: Tap> Transport for Tapped<T, P> {

@@ -13,6 +13,8 @@
 
 use std::time::Duration;
 
+use crate::error::ErrorKind;
+
 /// How a transport's clock relates to the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Clock {
@@ -26,22 +28,32 @@ pub enum Clock {
 
 /// Why a transport operation failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum TransportError {
     /// The link is gone (port unplugged, PTY closed, emulator dropped, link cut). Call
     /// [`Transport::reopen`] (or [`crate::Meshworm::reconnect`]) once it is back.
     #[error("link disconnected: {0}")]
     Disconnected(String),
     /// Any other I/O failure.
-    #[error("transport I/O error: {0}")]
+    #[error("transport I/O error")]
     Io(#[from] std::io::Error),
     /// The port could not be opened or configured.
-    #[error("cannot open {path}: {reason}")]
+    #[error("cannot open {path}")]
     Open {
         /// The port path.
         path: String,
-        /// What the OS or `serialport` said.
-        reason: String,
+        /// What `serialport` (the operating system) said.
+        #[source]
+        source: serialport::Error,
     },
+    /// A tap on the link ([`crate::tap`], e.g. a session recorder) could not take a frame:
+    /// the call fails loudly instead of losing the data.
+    #[error("the link tap could not take a frame")]
+    Tap(#[from] crate::tap::TapError),
+    /// The emulated board failed (its physics reported a model violation); feature `sim`.
+    #[cfg(feature = "sim")]
+    #[error("the emulated board failed")]
+    Emulator(#[from] meshworm_sim::SimError),
 }
 
 impl TransportError {
@@ -53,6 +65,14 @@ impl TransportError {
     /// ```
     pub fn is_disconnected(&self) -> bool {
         matches!(self, TransportError::Disconnected(_))
+    }
+
+    /// What kind of failure this is: [`ErrorKind::Disconnected`] or [`ErrorKind::Transport`].
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            TransportError::Disconnected(_) => ErrorKind::Disconnected,
+            _ => ErrorKind::Transport,
+        }
     }
 }
 

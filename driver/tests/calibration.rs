@@ -126,3 +126,41 @@ fn calibration_learns_its_ceiling_from_thermal_refusals() {
         "and the coil was never overheated"
     );
 }
+
+/// Issue 15 defect: the calibration offers no trial the board's heat budget cannot admit.
+/// With the budget lowered to 150 full-duty-equivalent ms, at the paper's calibration drive
+/// no pulse may be longer than 150 ms / duty: every trial (τ and τ ± h) stays below that
+/// ceiling, and none is refused for it.
+#[test]
+fn calibration_keeps_tau_inside_the_heat_budget() {
+    let scene = Scene::builtin("paper").unwrap();
+    let section = scene.calibration.clone().unwrap();
+    let duty = Duty::from_fraction(section.duty as f32).unwrap();
+    let (transport, _sim) = SimTransport::for_scene(&scene, 23).unwrap();
+    let board = Meshworm::builder().transport(transport).open().unwrap();
+    let mut limits = board.limits();
+    limits.heat_budget_ms = 150;
+    let limits = board.set_limits(&limits).unwrap();
+    assert_eq!(limits.heat_budget_ms, 150);
+    let ceiling_ms = 150.0 / f64::from(duty.fraction());
+    let mut spec = CalibrationSpec::paper(0, duty);
+    spec.t_max = Duration::from_secs_f64(section.t_max_s);
+    assert!(
+        ceiling_ms < spec.t_max.as_secs_f64() * 1e3 && ceiling_ms < f64::from(limits.max_on_ms),
+        "the heat budget is what binds"
+    );
+    let h = spec.gradient_step.as_secs_f64() * 1e3;
+    let result = steepest_descent(&board, &spec).unwrap();
+    assert!(result.ceiling_ms <= ceiling_ms, "{result:?}");
+    for it in &result.path {
+        assert!(
+            it.tau_ms + h <= ceiling_ms + 1.0,
+            "trial past the budget: {it:?}"
+        );
+    }
+    assert!(result.optimum_ms <= ceiling_ms, "{result:?}");
+    assert_eq!(
+        result.refused, 0,
+        "no trial refused for the budget: {result:?}"
+    );
+}

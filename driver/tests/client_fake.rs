@@ -123,7 +123,7 @@ fn pulse_longer_than_the_wire_allows_is_rejected_host_side() {
     let client = open(board);
     assert!(matches!(
         client.pulse(0, Duration::from_secs(100), Duty::FULL),
-        Err(Error::InvalidArgument(_))
+        Err(Error::InvalidArgument { .. })
     ));
 }
 

@@ -82,6 +82,7 @@ pub struct Envelope<T> {
 
 /// Why [`encode_frame`] failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum EncodeError {
     /// The output buffer is smaller than the frame.
     #[error("output buffer too small for the frame")]
@@ -94,6 +95,7 @@ pub enum EncodeError {
 /// Why a frame was rejected by the [`Decoder`]. After any of these the decoder is already
 /// waiting for the next frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum FrameError {
     /// More bytes than the buffer holds arrived before a delimiter; they were discarded.
     #[error("frame longer than {max} bytes")]

@@ -23,6 +23,8 @@ fn kind(error: &FrameError) -> &'static str {
         FrameError::Crc { .. } => "Crc",
         FrameError::Header => "Header",
         FrameError::Message { .. } => "Message",
+        // FrameError is #[non_exhaustive]: a new kind shows up by name in the counts
+        _ => "new kind",
     }
 }
 

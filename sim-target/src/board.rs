@@ -119,9 +119,10 @@ const TX_CHUNK: usize = 256;
 
 /// Why the emulated board could not be built or run.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// The physics model reported an error (a model violation, not a rounding overshoot).
-    #[error("physics: {0}")]
+    #[error("the physics model failed")]
     Physics(#[from] PhysicsError),
     /// The scene asks for more MOSFET channels than any firmware build supports.
     #[error("scene has {channels} channels; the board supports at most {MAX_CHANNELS}")]

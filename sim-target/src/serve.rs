@@ -41,6 +41,7 @@ use crate::scene::Scene;
 
 /// Why a scene named on the command line could not be loaded.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum LoadSceneError {
     /// Neither a built-in scene name nor an existing file.
     #[error("unknown scene `{name}`: not a built-in scene ({builtin}) nor a scene file")]
@@ -50,8 +51,8 @@ pub enum LoadSceneError {
         /// The built-in names, comma-separated.
         builtin: String,
     },
-    /// The scene file is invalid.
-    #[error("{0}")]
+    /// The scene (built-in or file) is invalid.
+    #[error("invalid scene")]
     Scene(#[from] crate::scene::SceneError),
 }
 
@@ -113,6 +114,7 @@ impl Default for ServeOptions {
 
 /// Why the PTY server could not start or stopped with an error.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ServeError {
     /// The speed is not a finite positive number.
     #[error("speed must be a finite number > 0, got {0}")]
@@ -121,23 +123,23 @@ pub enum ServeError {
     #[error("baud must be > 0")]
     BadBaud,
     /// The pseudo-terminal could not be created or configured.
-    #[error("cannot create a pseudo-terminal: {0}")]
+    #[error("cannot create a pseudo-terminal")]
     Pty(#[from] serialport::Error),
     /// The pseudo-terminal has no slave path.
     #[error("the pseudo-terminal has no slave path")]
     NoPath,
     /// Reading or writing the PTY master failed.
-    #[error("pty i/o: {0}")]
+    #[error("PTY I/O failed")]
     Io(#[from] std::io::Error),
     /// The board could not be built or advanced.
-    #[error("board: {0}")]
+    #[error("the emulated board failed")]
     Sim(#[from] SimError),
     /// The camera's numbers do not make a camera (see [`CameraSpec::is_valid`]).
     #[error("camera: fps and pixel size must be > 0 and the noise ≥ 0, got {0:?}")]
     BadCamera(CameraSpec),
     /// The camera track could not be written.
-    #[error("camera track: {0}")]
-    Camera(std::io::Error),
+    #[error("cannot write the camera track")]
+    Camera(#[source] std::io::Error),
 }
 
 /// Where the served board's camera frames go (e.g. a [`crate::camera::TrackWriter`]).

@@ -221,8 +221,8 @@ fn open_serial(path: &str, baud: u32) -> Result<SerialTransport, TransportError>
     let start = std::time::Instant::now();
     loop {
         match SerialTransport::open(path, baud) {
-            Err(TransportError::Open { reason, .. })
-                if reason.contains("lock") && start.elapsed() < OPEN_RETRY_FOR =>
+            Err(TransportError::Open { source, .. })
+                if source.to_string().contains("lock") && start.elapsed() < OPEN_RETRY_FOR =>
             {
                 std::thread::sleep(Duration::from_millis(50));
             }

@@ -162,6 +162,19 @@ struct Tally {
 }
 
 /// One step of a soak: let time pass, or send one random request; tallies what came back.
+/// An error with its causes (each prints its own message once; the causes come through
+/// `source()`).
+fn chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
+}
+
 fn step<T: Transport + 'static>(
     b: &Meshworm<T>,
     rng: &mut ChaCha8Rng,
@@ -171,7 +184,7 @@ fn step<T: Transport + 'static>(
     if rng.gen_bool(0.45) {
         // let time pass: most of a soak is the robot running what it was told
         if let Err(e) = b.sleep(ms(rng.gen_range(0..=3000))) {
-            tally.untyped.push(format!("sleep: {e}"));
+            tally.untyped.push(format!("sleep: {}", chain(&e)));
         }
         return;
     }
@@ -190,12 +203,14 @@ fn step<T: Transport + 'static>(
         Err(Error::Timeout { .. }) => tally.timeouts += 1,
         Err(Error::BoardReset { .. }) => tally.resets += 1,
         Err(Error::Interrupted(_)) => tally.interrupted += 1,
-        Err(other) => tally.untyped.push(format!("{}: {other}", kind(&request))),
+        Err(other) => tally
+            .untyped
+            .push(format!("{}: {}", kind(&request), chain(&other))),
     }
     if matches!(request, Request::EmergencyStop) {
         // an emergency stop latches until the next Hello
         tally.reconnects += 1;
-        let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
+        let _ = b.reconnect().map_err(|e| tally.untyped.push(chain(&e)));
     }
 }
 
@@ -245,7 +260,7 @@ fn soak(t: &Target) {
         b.take_telemetry();
         if let SessionState::BoardReset(_) = b.session() {
             tally.reconnects += 1;
-            let _ = b.reconnect().map_err(|e| tally.untyped.push(e.to_string()));
+            let _ = b.reconnect().map_err(|e| tally.untyped.push(chain(&e)));
         }
     }
     t.faults().set_config(FaultConfig::default());

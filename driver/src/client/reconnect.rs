@@ -38,7 +38,7 @@
 //! its lock: other handles (the embedded-hal facades, the heartbeat thread) wait. An explicit
 //! [`Meshworm::reconnect`](crate::Meshworm::reconnect) is a fresh start: the policy forgets the
 //! limits and subscription it would have put back. A board that answers with another protocol
-//! version or schema hash is not retried: the call returns [`Error::Connect`].
+//! version or schema hash is not retried: the call returns [`Error::Reconnect`].
 //!
 //! A link that only goes quiet (a broken wire, a silent cut) is not a loss: calls time out
 //! ([`Error::Timeout`]), the board's watchdog switches everything off after `watchdog_ms`, and
@@ -110,6 +110,7 @@ impl Default for ReconnectPolicy {
 
 /// Why a session was lost.
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum GapCause {
     /// The board reset (a `Booted` event mid-session, with its cause if it arrived, or a
     /// `Nack(NoSession)`).
@@ -320,7 +321,7 @@ impl<T: Transport> Inner<T> {
                         self.session = SessionState::Disconnected(
                             "a board of another version answered".into(),
                         );
-                        return Err(Error::from(e));
+                        return Err(Error::Reconnect(Box::new(e)));
                     }
                     Err(ConnectError::Transport(e)) => {
                         let _ = self.transport_error(e);

@@ -202,12 +202,12 @@ impl<T: Transport> Meshworm<T> {
     /// As [`Meshworm::read_sensors`].
     pub fn read_sensor(&self, channel: u8) -> Result<u16, Error> {
         let sensors = self.read_sensors(channel, 1)?;
-        sensors.counts.as_slice().first().copied().ok_or_else(|| {
-            Error::Protocol(ProtocolError::UnexpectedReply {
-                request: "ReadSensors",
-                reply: "no reading in the reply".into(),
-            })
-        })
+        sensors
+            .counts
+            .as_slice()
+            .first()
+            .copied()
+            .ok_or_else(|| Error::Protocol(ProtocolError::MissingReading { channel }))
     }
 
     /// Subscribes to periodic telemetry (replaces any earlier subscription).

@@ -215,7 +215,7 @@ impl<T: Transport> Inner<T> {
             board_version,
             board_hash,
         };
-        let info = match result.map_err(ConnectError::from_call)? {
+        let info = match result.map_err(handshake_failed)? {
             Uplink::HelloReply(info) => {
                 if info.protocol_version != self.options.host_version
                     || info.schema_hash != self.options.host_hash
@@ -229,18 +229,26 @@ impl<T: Transport> Inner<T> {
             }
             Uplink::Nack(ErrorCode::VersionMismatch) => return Err(mismatch(None, None)),
             Uplink::Nack(code) => return Err(ConnectError::Refused(code)),
-            other => return Err(ConnectError::Protocol(format!("{other:?}"))),
+            other => {
+                return Err(ConnectError::Protocol(ProtocolError::UnexpectedReply {
+                    request: "Hello",
+                    reply: Box::new(other),
+                }));
+            }
         };
         // what the board's thermal protection is built for: part of knowing the board, so
         // the session opens only once it is known
         self.handshaking = true;
         let provisioning = self.exchange(&Request::GetProvisioning);
         self.handshaking = false;
-        let provisioning = match provisioning.map_err(ConnectError::from_call) {
+        let provisioning = match provisioning.map_err(handshake_failed) {
             Ok(Uplink::Provisioning(p)) => p,
             Ok(other) => {
                 self.session = SessionState::Disconnected("handshake incomplete".into());
-                return Err(ConnectError::Protocol(format!("{other:?}")));
+                return Err(ConnectError::Protocol(ProtocolError::UnexpectedReply {
+                    request: "GetProvisioning",
+                    reply: Box::new(other),
+                }));
             }
             Err(e) => {
                 self.session = SessionState::Disconnected("handshake incomplete".into());
@@ -354,5 +362,26 @@ impl<T: Transport> Meshworm<T> {
     /// Link errors from the final `ChannelOff(All)`.
     pub fn close(self) -> Result<(), Error> {
         self.all_off()
+    }
+}
+
+/// How a failed exchange of the handshake reads as a connect failure: each failure onto its
+/// own [`ConnectError`] variant, the transport's and the protocol's errors kept as they are.
+fn handshake_failed(error: Error) -> ConnectError {
+    match error {
+        Error::Timeout {
+            waited, attempts, ..
+        } => ConnectError::Timeout { waited, attempts },
+        Error::Disconnected(why) => ConnectError::Transport(TransportError::Disconnected(why)),
+        Error::Transport(e) => ConnectError::Transport(e),
+        Error::Refused(code) => ConnectError::Refused(code),
+        Error::Limit(refusal) => ConnectError::Refused(refusal.code),
+        Error::Protocol(e) => ConnectError::Protocol(e),
+        Error::BoardReset { .. } | Error::Interrupted(_) => ConnectError::BoardReset,
+        Error::Reconnect(inner) => *inner,
+        Error::InvalidArgument { what, duration } => ConnectError::InvalidOption {
+            option: what,
+            reason: format!("{duration:?} exceeds 65535 ms"),
+        },
     }
 }

@@ -129,6 +129,7 @@ pub struct BoardInfo {
 
 /// Why the board refused a request.
 #[derive(Serialize, Deserialize, MaxSize, Schema, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum ErrorCode {
     /// No such MOSFET or ADC channel.
     UnknownChannel,
@@ -242,6 +243,7 @@ pub struct Telemetry {
 
 /// Why an interlock switched channels off.
 #[derive(Serialize, Deserialize, MaxSize, Schema, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum TripReason {
     /// A channel reached the maximum on-time.
     MaxOnTime,
@@ -367,6 +369,7 @@ pub struct Provisioning {
 
 /// Which limit a refusal or cut came from.
 #[derive(Serialize, Deserialize, MaxSize, Schema, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum LimitKind {
     /// [`Limits::max_on_ms`] (ms).
     MaxOnTime,

@@ -57,6 +57,7 @@ impl embedded_hal::pwm::SetDutyCycle for Gate {
 
 /// Why an emulated ADC read failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum AdcError {
     /// The channel is not wired on this board.
     #[error("ADC channel {channel} is not wired (board has {channels})")]
