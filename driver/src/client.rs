@@ -141,7 +141,13 @@ pub struct LinkStats {
     pub events: u64,
     /// Duplicated or out-of-order event frames dropped (by the board's event counter).
     pub duplicate_events: u64,
-    /// Events the board sent that never arrived (gaps in the board's event counter).
+    /// Event numbers that never arrived: the gaps in the board's event counter. That is the
+    /// events lost **on the link plus the telemetry frames the board itself dropped** — a
+    /// telemetry frame the board could not send still takes an event number
+    /// (docs/wire-format.md §5, §8.8), and the board reports those drops in the next frame's
+    /// [`Telemetry::dropped`] and in `Counters::telemetry_dropped`. On a clean link it equals
+    /// the board's telemetry drops; what the link lost is `events_lost` minus the sum of the
+    /// received frames' `dropped`.
     pub events_lost: u64,
     /// Non-telemetry events dropped because the event queue was full.
     pub events_overflowed: u64,

@@ -207,6 +207,60 @@ fn duplicated_and_missing_events_are_sorted_out_by_the_event_counter() {
     assert_eq!(stats.events_lost, 1);
 }
 
+/// Issue 15 defect: `events_lost` counts every gap in the board's event counter — events lost
+/// on the link **and** telemetry frames the board dropped (each still takes an event number,
+/// and the next frame's `dropped` reports it), as its documentation says; the link's share is
+/// `events_lost` minus the frames' `dropped`.
+#[test]
+fn events_lost_counts_board_dropped_telemetry_and_link_losses() {
+    let telemetry = |ms: u32, dropped: u16| {
+        Uplink::Telemetry(meshworm_protocol::Telemetry {
+            timestamp_ms: ms,
+            channels_first: 0,
+            channels_on: 0,
+            sensors_first: 0,
+            counts: meshworm_protocol::AdcCounts::default(),
+            gait: None,
+            dropped,
+        })
+    };
+    let mut n = 0u16;
+    let board = FakeBoard::new(move |seq, _| {
+        n += 1;
+        match n {
+            // event 1: telemetry; event 2: a telemetry frame the board dropped (not sent);
+            // event 3: telemetry reporting that drop
+            1 => vec![
+                answer(1, telemetry(10, 0)),
+                answer(3, telemetry(30, 1)),
+                answer(seq, Uplink::Ack),
+            ],
+            // event 4 is lost on the link; event 5 arrives
+            _ => vec![
+                answer(
+                    5,
+                    Uplink::GaitDone(meshworm_protocol::GaitDone { cycles: 1 }),
+                ),
+                answer(seq, Uplink::Ack),
+            ],
+        }
+    });
+    let client = open(board);
+    client.heartbeat().unwrap();
+    client.heartbeat().unwrap();
+    let frames = client.take_telemetry();
+    assert_eq!(frames.len(), 2);
+    let board_dropped: u64 = frames.iter().map(|f| u64::from(f.dropped)).sum();
+    let stats = client.stats();
+    assert_eq!(
+        stats.events_lost, 2,
+        "one dropped by the board, one lost on the link"
+    );
+    assert_eq!(board_dropped, 1);
+    assert_eq!(stats.events_lost - board_dropped, 1, "the link's share");
+    assert_eq!(stats.events, 3);
+}
+
 #[test]
 fn a_board_reset_mid_session_is_reported_until_reconnect() {
     let mut resets = 0;

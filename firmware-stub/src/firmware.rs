@@ -19,8 +19,9 @@ use crate::thermal::{ThermalLimit, ThermalModel, ThermalState};
 use crate::time::Millis;
 use crate::tx::TxQueue;
 
-/// `SafetyTrip::channel` value meaning "every channel".
-pub const ALL_CHANNELS: u8 = u8::MAX;
+/// `SafetyTrip::channel` value meaning "every channel" (the protocol's, reserved: no board has
+/// a channel 255).
+pub const ALL_CHANNELS: u8 = meshworm_protocol::ALL_CHANNELS;
 
 /// Off-time after which a channel's heat account is exactly zero and its cool-down long over
 /// (the account is then reset so the wrapping clock can never alias it).
@@ -509,8 +510,12 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> core::fmt::Debug for Firmware<
 }
 
 impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
-    /// Compile-time check of the channel count (channels are `u8` on the wire).
-    const CHANNEL_COUNT_OK: () = assert!(N >= 1 && N <= 256, "channel count N must be 1..=256");
+    /// Compile-time check of the channel count (channels are `u8` on the wire and 255 means
+    /// "all": [`meshworm_protocol::MAX_CHANNELS`]).
+    const CHANNEL_COUNT_OK: () = assert!(
+        N >= 1 && N <= meshworm_protocol::MAX_CHANNELS,
+        "channel count N must be 1..=255 (channel 255 is reserved for \"all\")"
+    );
 
     /// Bytes of the firmware's own state for this `N` (everything except the gate and ADC
     /// objects): channel table, limits, counters, rx decoder, tx queue, duplicate filter, gait,

@@ -152,8 +152,9 @@
 //!   reported in the next frame's `dropped`.
 //! * **Events** carry the board's event counter in their `seq`; it advances for dropped
 //!   frames too, so a host can see gaps.
-//! * **Channel numbers** are `u8`: with `N = 256`, `HelloReply.channels` saturates at 255
-//!   and `SafetyTrip.channel = 255` ([`ALL_CHANNELS`]) is ambiguous with channel 255.
+//! * **Channel numbers** are `u8` and 255 is reserved for "every channel"
+//!   (`SafetyTrip.channel = 255`, [`ALL_CHANNELS`]): a build has at most 255 channels
+//!   (`N ≤ 255`, checked at compile time), so `HelloReply.channels` is always exact.
 #![no_std]
 #![cfg_attr(
     not(test),

@@ -46,6 +46,16 @@ pub type Seq = u16;
 /// ```
 pub const DUPLICATE_WINDOW: usize = 8;
 
+/// Most MOSFET channels a board may have: channels are numbered `0..=254` in a `u8`, and 255
+/// is reserved ([`ALL_CHANNELS`]), so `HelloReply.channels` (a `u8`) always holds the exact
+/// count and no channel is mistaken for "all". The firmware refuses to be built with more
+/// (a compile-time check), the emulator refuses scenes with more.
+pub const MAX_CHANNELS: usize = 255;
+
+/// The channel number meaning "every channel" where a message names a channel
+/// (`SafetyTrip.channel`); never a channel of its own ([`MAX_CHANNELS`]).
+pub const ALL_CHANNELS: u8 = u8::MAX;
+
 /// Most ADC readings one frame carries ([`AdcCounts`]).
 pub const MAX_SENSORS_PER_FRAME: usize = 8;
 

@@ -54,7 +54,8 @@
 //!   UART's TX interrupt), so a slow line backs up into the firmware's own queue exactly as on
 //!   the real board.
 //! * **Channel count**: the firmware's channel count is a const generic; the scene's channel
-//!   count picks the smallest of N = 8, 32, 128, 256 that fits. Gates beyond the scene's
+//!   count picks the smallest of N = 8, 32, 128, 255 that fits (255 at most: the wire
+//!   reserves channel 255 for "all"). Gates beyond the scene's
 //!   channels are unconnected.
 //!
 //! # Example: a Hello exchange on the pins-only scene
@@ -107,8 +108,9 @@ pub use peripherals::{Adc, AdcError, Gate, GateEdge, GateStats, Recording, Sampl
 /// Top count of the emulated PWM timers: a duty of `PWM_TOP` is fully on.
 pub const PWM_TOP: u16 = 1000;
 
-/// The largest channel count the board can be built with.
-pub const MAX_CHANNELS: usize = 256;
+/// The largest channel count the board can be built with: the protocol's
+/// ([`meshworm_protocol::MAX_CHANNELS`], 255: channel 255 means "all").
+pub const MAX_CHANNELS: usize = meshworm_protocol::MAX_CHANNELS;
 
 /// Longest stretch the board integrates the physics in one `World::advance` call when nothing
 /// happens (keeps a long idle advance responsive for [`Sim::advance_until`] conditions).
@@ -167,7 +169,7 @@ enum Core {
     N8(Box<Firmware<Gate, Adc, 8>>),
     N32(Box<Firmware<Gate, Adc, 32>>),
     N128(Box<Firmware<Gate, Adc, 128>>),
-    N256(Box<Firmware<Gate, Adc, 256>>),
+    N255(Box<Firmware<Gate, Adc, 255>>),
 }
 
 macro_rules! with_core {
@@ -176,7 +178,7 @@ macro_rules! with_core {
             Core::N8($fw) => $body,
             Core::N32($fw) => $body,
             Core::N128($fw) => $body,
-            Core::N256($fw) => $body,
+            Core::N255($fw) => $body,
         }
     };
 }
@@ -215,8 +217,8 @@ impl Core {
                 cause,
             )))
         } else if channels <= MAX_CHANNELS {
-            Core::N256(Box::new(Firmware::new(
-                [Gate::default(); 256],
+            Core::N255(Box::new(Firmware::new(
+                [Gate::default(); 255],
                 adc,
                 config,
                 now,
@@ -470,7 +472,7 @@ impl Sim {
         self.channels
     }
 
-    /// The firmware build's channel count (the const generic N: 8, 32, 128 or 256).
+    /// The firmware build's channel count (the const generic N: 8, 32, 128 or 255).
     pub fn firmware_channels(&self) -> usize {
         self.core.gates().len()
     }

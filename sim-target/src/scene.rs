@@ -105,7 +105,8 @@ pub enum SceneError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoardSpec {
-    /// MOSFET channels (= segments for a worm; 1 for segment-bench); ≤ 256.
+    /// MOSFET channels (= segments for a worm; 1 for segment-bench); ≤ 255 (channel 255 is
+    /// reserved for "all").
     pub channels: usize,
     /// Hall-sensor ADC channels (hall channel `k` watches segment `k`).
     pub adc_channels: usize,
@@ -799,8 +800,11 @@ impl Scene {
     fn validate(&self) -> Result<(), (String, String)> {
         let err = |f: &str, m: &str| Err((f.to_string(), m.to_string()));
         let b = &self.board;
-        if b.channels == 0 || b.channels > 256 {
-            return err("board.channels", "must be 1..=256");
+        if b.channels == 0 || b.channels > crate::board::MAX_CHANNELS {
+            return err(
+                "board.channels",
+                "must be 1..=255 (channel 255 is reserved for \"all channels\")",
+            );
         }
         if b.adc_channels > b.channels {
             return err("board.adc_channels", "must not exceed board.channels");
