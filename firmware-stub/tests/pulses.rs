@@ -535,20 +535,27 @@ fn read_sensors_returns_a_window() {
 }
 
 #[test]
-fn a_256_channel_board_addresses_every_channel() {
+fn a_255_channel_board_addresses_every_channel_and_reports_its_exact_count() {
+    // the largest build: channel 255 is reserved for "all" (`ALL_CHANNELS`), so the board has
+    // channels 0..=254 and `HelloReply.channels` holds the exact count
     let config = Config::ATMEGA88PA
         .with_adc_channels(255)
         .with_max_channels_on(255);
-    let mut bench = Bench::<256>::session(config);
-    assert_eq!(bench.request(0, &pulse(255, 100)), Uplink::Ack);
+    let mut bench = Bench::<255>::session(config);
+    assert_eq!(bench.request(0, &pulse(254, 100)), Uplink::Ack);
     assert_eq!(bench.request(0, &pulse(0, 100)), Uplink::Ack);
-    assert!(bench.on(255) && bench.on(0));
+    assert!(bench.on(254) && bench.on(0));
+    assert_eq!(
+        bench.request(0, &pulse(ALL_CHANNELS, 100)),
+        Uplink::Nack(ErrorCode::UnknownChannel),
+        "255 is no channel"
+    );
     bench.run_deadlines(300);
-    assert_eq!(bench.edges(255), vec![(0, true), (100, false)]);
+    assert_eq!(bench.edges(254), vec![(0, true), (100, false)]);
     let Uplink::HelloReply(info) = bench.request(400, &common::hello()) else {
         panic!()
     };
-    assert_eq!(info.channels, 255, "256 saturates the u8 field");
+    assert_eq!(info.channels, 255, "exact, never saturated");
 }
 
 #[test]
