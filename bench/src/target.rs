@@ -224,7 +224,8 @@ fn tap_if_recording(
 /// bad file's error names the file, line and field.
 pub fn load_scene(value: Option<&str>, default: &str) -> Result<LoadedScene> {
     let name = value.unwrap_or(default);
-    let scene = meshworm_sim::serve::load_scene(name).map_err(|e| anyhow::anyhow!("{e}"))?;
+    // the error keeps its cause (the scene file's line and field), printed down the chain
+    let scene = meshworm_sim::serve::load_scene(name)?;
     let origin = if Scene::builtin_names().contains(&name) {
         SceneOrigin::Builtin(name.to_string())
     } else {

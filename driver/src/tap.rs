@@ -453,7 +453,13 @@ mod tests {
         let mut frame = [0u8; REQUEST_FRAME_MAX];
         let n = encode_frame(1, &Request::Heartbeat, &mut frame).unwrap();
         let e = t.send(&frame[..n]).unwrap_err();
-        assert!(e.to_string().contains("disk full"), "{e}");
+        // the tap's own words are the cause, not flattened into the transport's message
+        assert!(
+            matches!(&e, TransportError::Tap(TapError(why)) if why == "disk full"),
+            "{e:?}"
+        );
+        let cause = std::error::Error::source(&e).map(ToString::to_string);
+        assert_eq!(cause.as_deref(), Some("link tap: disk full"));
         // the frame still went out: its Ack is there
         assert!(!t.inner().queue.is_empty());
     }
