@@ -373,8 +373,11 @@ impl<T: Transport> Runner<'_, T> {
 /// The channel is left off and telemetry unsubscribed afterwards, also on error (best effort).
 ///
 /// # Errors
-/// [`CalibrationError::Spec`] for an unusable spec (e.g. `t_max` above the board's
-/// `max_on_ms`), [`CalibrationError::Board`] for a failed call, [`CalibrationError::NoReading`].
+/// [`CalibrationError::ZeroDuration`], [`CalibrationError::NoRoom`] (no τ ± h fits below
+/// `t_max`, the board's `max_on_ms` and its heat budget) and [`CalibrationError::TauTooLong`]
+/// for an unusable spec, [`CalibrationError::Refused`] when the board refuses every trial
+/// length, [`CalibrationError::Board`] / [`CalibrationError::Trial`] for a failed call,
+/// [`CalibrationError::NoReading`].
 ///
 /// ```no_run
 /// use meshworm_driver::calibrate::{steepest_descent, CalibrationSpec};

@@ -95,7 +95,7 @@ impl<T: Transport> Meshworm<T> {
     /// included). The typed methods are built on this; use it for raw protocol tests.
     ///
     /// # Errors
-    /// [`Error::Timeout`], [`Error::Disconnected`], [`Error::BoardReset`], [`Error::Io`].
+    /// [`Error::Timeout`], [`Error::Disconnected`], [`Error::BoardReset`], [`Error::Transport`].
     pub fn request(&self, request: &Request) -> Result<Uplink, Error> {
         self.call(request)
     }
@@ -107,7 +107,7 @@ impl<T: Transport> Meshworm<T> {
     /// received is returned too. For raw protocol tests; the session is not checked.
     ///
     /// # Errors
-    /// [`Error::Disconnected`] and [`Error::Io`] from the link.
+    /// [`Error::Disconnected`] and [`Error::Transport`] from the link.
     pub fn raw_exchange(
         &self,
         frame: &[u8],
