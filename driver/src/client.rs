@@ -2,8 +2,8 @@
 //!
 //! # How a call works
 //!
-//! Each typed method builds one [`Request`], gives it the next sequence number and sends it as
-//! one frame. Exactly one request is in flight at a time. The client then reads frames until
+//! Each typed method builds one [`Request`](meshworm_protocol::Request), gives it the next
+//! sequence number and sends it as one frame. Exactly one request is in flight at a time. The client then reads frames until
 //! the reply **with the same sequence number** arrives or the per-request timeout (in the
 //! transport's time) elapses; on a timeout it resends the **same frame** (same sequence number,
 //! same CRC) up to `retries` times (at most [`MAX_RETRIES`]). That is safe: the board
@@ -45,18 +45,19 @@ use std::sync::{Arc, Mutex, MutexGuard, Weak, mpsc};
 use std::time::Duration;
 
 use meshworm_protocol::{
-    BoardInfo, ChannelSelect, ClosedLoopDone, ClosedLoopPulse, Counters, DUPLICATE_WINDOW, Decoder,
-    Duty, ErrorCode, Gait, GaitDone, Hello, Limits, PROTOCOL_VERSION, Pulse, REQUEST_FRAME_MAX,
-    Request, SCHEMA_HASH, SafetyTrip, SensorWindow, Sensors, Seq, Subscription, Telemetry,
-    UPLINK_FRAME_MAX, Uplink, WatchdogTrip, encode_frame,
+    BoardInfo, ClosedLoopDone, DUPLICATE_WINDOW, Decoder, Duty, GaitDone, Limits, PROTOCOL_VERSION,
+    SCHEMA_HASH, SafetyTrip, Seq, Telemetry, UPLINK_FRAME_MAX, Uplink, WatchdogTrip,
 };
-use meshworm_protocol::{Boot, BootInfo, Provisioning, ResetCause};
+use meshworm_protocol::{Boot, Provisioning, ResetCause};
 
 use crate::error::{ConnectError, Error, ProtocolError};
 use crate::serial::{DEFAULT_BAUD, SerialTransport};
 use crate::transport::{Clock, Transport, TransportError};
 
 pub mod reconnect;
+mod requests;
+mod session;
+mod telemetry;
 pub use reconnect::{Gap, GapCause, ReconnectPolicy, TelemetryItem};
 
 /// Default time to wait for one reply (transport time).
@@ -77,6 +78,7 @@ const MIN_HEARTBEAT: Duration = Duration::from_millis(5);
 
 /// An event from the board (everything but telemetry, which has its own ring).
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Event {
     /// An interlock switched a channel off.
     SafetyTrip(SafetyTrip),
@@ -94,8 +96,19 @@ pub enum Event {
     Reconnected(Gap),
 }
 
+/// What [`Meshworm::raw_exchange`] saw.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub struct RawExchange {
+    /// The reply echoing the awaited sequence number, if it came in time.
+    pub reply: Option<Uplink>,
+    /// Every byte received meanwhile (the reply's frame included).
+    pub bytes: Vec<u8>,
+}
+
 /// The state of the session.
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum SessionState {
     /// Handshaken; calls go through.
     Open,
@@ -128,7 +141,13 @@ pub struct LinkStats {
     pub events: u64,
     /// Duplicated or out-of-order event frames dropped (by the board's event counter).
     pub duplicate_events: u64,
-    /// Events the board sent that never arrived (gaps in the board's event counter).
+    /// Event numbers that never arrived: the gaps in the board's event counter. That is the
+    /// events lost **on the link plus the telemetry frames the board itself dropped** — a
+    /// telemetry frame the board could not send still takes an event number
+    /// (docs/wire-format.md §5, §8.8), and the board reports those drops in the next frame's
+    /// [`Telemetry::dropped`] and in `Counters::telemetry_dropped`. On a clean link it equals
+    /// the board's telemetry drops; what the link lost is `events_lost` minus the sum of the
+    /// received frames' `dropped`.
     pub events_lost: u64,
     /// Non-telemetry events dropped because the event queue was full.
     pub events_overflowed: u64,
@@ -403,13 +422,12 @@ struct Inner<T: Transport> {
 fn unexpected(request: &'static str, reply: &Uplink) -> Error {
     Error::Protocol(ProtocolError::UnexpectedReply {
         request,
-        reply: format!("{reply:?}"),
+        reply: Box::new(reply.clone()),
     })
 }
 
-fn ms(duration: Duration, what: &str) -> Result<u16, Error> {
-    u16::try_from(duration.as_millis())
-        .map_err(|_| Error::InvalidArgument(format!("{what} of {duration:?} exceeds 65535 ms")))
+fn ms(duration: Duration, what: &'static str) -> Result<u16, Error> {
+    u16::try_from(duration.as_millis()).map_err(|_| Error::InvalidArgument { what, duration })
 }
 
 impl<T: Transport + 'static> Meshworm<T> {
@@ -513,692 +531,5 @@ fn heartbeat_thread<T: Transport>(inner: &Weak<Mutex<Inner<T>>>, stopped: &mpsc:
                 guard.send_heartbeat();
             }
         }
-    }
-}
-
-impl<T: Transport> Inner<T> {
-    fn check_session(&self) -> Result<(), Error> {
-        match &self.session {
-            SessionState::Open => Ok(()),
-            SessionState::BoardReset(cause) => Err(Error::BoardReset { cause: *cause }),
-            SessionState::Disconnected(why) => Err(Error::Disconnected(why.clone())),
-        }
-    }
-
-    fn transport_error(&mut self, error: TransportError) -> Error {
-        if let TransportError::Disconnected(why) = &error {
-            self.session = SessionState::Disconnected(why.clone());
-        }
-        Error::from(error)
-    }
-
-    /// Sends `request` and waits for its reply, with retries. Does not check the session.
-    fn exchange(&mut self, request: &Request) -> Result<Uplink, Error> {
-        let seq = self.next_seq;
-        self.next_seq = self.next_seq.wrapping_add(1);
-        let mut frame = [0u8; REQUEST_FRAME_MAX];
-        let len = encode_frame(seq, request, &mut frame).map_err(ProtocolError::from)?;
-        let frame = &frame[..len];
-        self.stats.requests += 1;
-        let start = self.transport.now();
-        let mut attempts = 0;
-        while attempts <= self.options.retries {
-            if attempts > 0 {
-                self.stats.retries += 1;
-            }
-            attempts += 1;
-            if let Err(e) = self.transport.send(frame) {
-                return Err(self.transport_error(e));
-            }
-            self.stats.frames_sent += 1;
-            self.last_tx = self.transport.now();
-            let deadline = self.last_tx + self.options.timeout;
-            loop {
-                let now = self.transport.now();
-                if now >= deadline {
-                    break;
-                }
-                if let Some(reply) = self.read_once(deadline - now, Some(seq))? {
-                    self.stats.replies += 1;
-                    if let Uplink::Refused(_) = reply {
-                        self.stats.refused += 1;
-                    }
-                    if let Uplink::Nack(code) = reply {
-                        self.stats.refused += 1;
-                        if code == ErrorCode::NoSession && !self.handshaking {
-                            self.session = SessionState::BoardReset(None);
-                            return Err(Error::BoardReset { cause: None });
-                        }
-                    }
-                    return Ok(reply);
-                }
-                if let (false, SessionState::BoardReset(cause)) = (self.handshaking, &self.session)
-                {
-                    return Err(Error::BoardReset { cause: *cause });
-                }
-            }
-        }
-        self.stats.timeouts += 1;
-        Err(Error::Timeout {
-            seq,
-            waited: self.transport.now().saturating_sub(start),
-            attempts,
-        })
-    }
-
-    /// One `recv` of at most `wait`; handles every frame in it. Returns the reply to `awaiting`
-    /// if it came.
-    fn read_once(
-        &mut self,
-        wait: Duration,
-        awaiting: Option<Seq>,
-    ) -> Result<Option<Uplink>, Error> {
-        let mut buf = [0u8; 256];
-        let n = match self.transport.recv(&mut buf, wait) {
-            Ok(n) => n,
-            Err(e) => return Err(self.transport_error(e)),
-        };
-        let mut found = None;
-        for &byte in buf.iter().take(n) {
-            match self.decoder.push::<Uplink>(byte) {
-                None => {}
-                Some(Err(_)) => self.stats.bad_frames += 1,
-                Some(Ok(envelope)) => {
-                    if envelope.body.is_reply() {
-                        if found.is_none() && Some(envelope.seq) == awaiting {
-                            found = Some(envelope.body);
-                        } else {
-                            self.stats.stale_replies += 1;
-                        }
-                    } else {
-                        self.on_event(envelope.seq, envelope.body);
-                    }
-                }
-            }
-        }
-        Ok(found)
-    }
-
-    fn on_event(&mut self, seq: Seq, event: Uplink) {
-        // A reboot restarts the board's event counter: always accept it.
-        let booted = matches!(event, Uplink::Booted(_));
-        if let (false, Some(last)) = (booted, self.last_event_seq) {
-            let ahead = seq.wrapping_sub(last);
-            if ahead == 0 || ahead >= 0x8000 {
-                self.stats.duplicate_events += 1;
-                return;
-            }
-            self.stats.events_lost += u64::from(ahead - 1);
-        }
-        self.last_event_seq = Some(seq);
-        self.stats.events += 1;
-        let event = match event {
-            Uplink::Telemetry(t) => {
-                self.recovery.telemetry_received += 1;
-                self.recovery.last_telemetry_ms = Some(t.timestamp_ms);
-                if self.telemetry.len() >= self.options.telemetry_capacity {
-                    self.telemetry.pop_front();
-                    self.telemetry_dropped += 1;
-                }
-                self.telemetry.push_back(t);
-                return;
-            }
-            Uplink::SafetyTrip(t) => Event::SafetyTrip(t),
-            Uplink::WatchdogTripped(w) => Event::WatchdogTripped(w),
-            Uplink::ClosedLoopDone(c) => Event::ClosedLoopDone(c),
-            Uplink::GaitDone(g) => Event::GaitDone(g),
-            Uplink::Booted(b) => {
-                if !self.handshaking && self.session == SessionState::Open {
-                    self.session = SessionState::BoardReset(Some(b.cause));
-                }
-                Event::Booted(b)
-            }
-            // replies are never routed here
-            _ => return,
-        };
-        if self.events.len() >= self.options.event_capacity {
-            self.events.pop_front();
-            self.stats.events_overflowed += 1;
-        }
-        self.events.push_back(event);
-    }
-
-    fn handshake(&mut self) -> Result<BoardInfo, ConnectError> {
-        self.decoder.reset();
-        self.handshaking = true;
-        // A lone delimiter flushes any half frame the board holds from before.
-        let flushed = self.transport.send(&[0x00]);
-        let result = match flushed {
-            Ok(()) => self.exchange(&Request::Hello(Hello {
-                protocol_version: self.options.host_version,
-                schema_hash: self.options.host_hash,
-            })),
-            Err(e) => Err(Error::from(e)),
-        };
-        self.handshaking = false;
-        let mismatch = |board_version, board_hash| ConnectError::VersionMismatch {
-            host_version: self.options.host_version,
-            host_hash: self.options.host_hash,
-            board_version,
-            board_hash,
-        };
-        let info = match result.map_err(ConnectError::from_call)? {
-            Uplink::HelloReply(info) => {
-                if info.protocol_version != self.options.host_version
-                    || info.schema_hash != self.options.host_hash
-                {
-                    return Err(mismatch(
-                        Some(info.protocol_version),
-                        Some(info.schema_hash),
-                    ));
-                }
-                info
-            }
-            Uplink::Nack(ErrorCode::VersionMismatch) => return Err(mismatch(None, None)),
-            Uplink::Nack(code) => return Err(ConnectError::Refused(code)),
-            other => return Err(ConnectError::Protocol(format!("{other:?}"))),
-        };
-        // what the board's thermal protection is built for: part of knowing the board, so
-        // the session opens only once it is known
-        self.handshaking = true;
-        let provisioning = self.exchange(&Request::GetProvisioning);
-        self.handshaking = false;
-        let provisioning = match provisioning.map_err(ConnectError::from_call) {
-            Ok(Uplink::Provisioning(p)) => p,
-            Ok(other) => {
-                self.session = SessionState::Disconnected("handshake incomplete".into());
-                return Err(ConnectError::Protocol(format!("{other:?}")));
-            }
-            Err(e) => {
-                self.session = SessionState::Disconnected("handshake incomplete".into());
-                return Err(e);
-            }
-        };
-        self.provisioning = provisioning;
-        self.info = info;
-        self.limits = info.limits;
-        self.session = SessionState::Open;
-        self.last_event_seq = None;
-        self.heartbeat = self.options.heartbeat.unwrap_or_else(|| {
-            (Duration::from_millis(u64::from(info.limits.watchdog_ms)) / 4).max(MIN_HEARTBEAT)
-        });
-        Ok(info)
-    }
-
-    fn call(&mut self, request: &Request) -> Result<Uplink, Error> {
-        if self.options.reconnect.is_some() {
-            return self.call_riding_out(request);
-        }
-        self.check_session()?;
-        self.exchange(request)
-    }
-
-    fn call_ack(&mut self, request: &Request, name: &'static str) -> Result<(), Error> {
-        match self.call(request)? {
-            Uplink::Ack => Ok(()),
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            Uplink::Refused(refusal) => Err(Error::Limit(refusal)),
-            other => Err(unexpected(name, &other)),
-        }
-    }
-
-    fn send_heartbeat(&mut self) -> bool {
-        self.stats.heartbeats += 1;
-        let ok = matches!(self.call(&Request::Heartbeat), Ok(Uplink::Ack));
-        if !ok {
-            self.stats.heartbeat_failures += 1;
-        }
-        ok
-    }
-
-    /// Waits until `deadline` (transport time) at most, feeding the watchdog and collecting
-    /// events; stops early when `stop` matches a queued event (which is then removed).
-    fn pump_until(
-        &mut self,
-        deadline: Duration,
-        stop: &mut dyn FnMut(&Event) -> bool,
-    ) -> Result<Option<Event>, Error> {
-        loop {
-            if let Some(index) = self.events.iter().position(&mut *stop) {
-                return Ok(self.events.remove(index));
-            }
-            let now = self.transport.now();
-            if now >= deadline {
-                return Ok(None);
-            }
-            self.check_session()?;
-            let next_beat = self.last_tx + self.heartbeat;
-            if now >= next_beat {
-                self.send_heartbeat();
-                continue;
-            }
-            let wait = (deadline.min(next_beat) - now).min(SLEEP_SLICE);
-            if self.read_once(wait, None)?.is_some() {
-                self.stats.stale_replies += 1;
-            }
-        }
-    }
-}
-
-impl<T: Transport> Drop for Inner<T> {
-    fn drop(&mut self) {
-        if !matches!(self.session, SessionState::Disconnected(_)) {
-            // Best effort: one attempt with its reply awaited; errors are ignored.
-            self.options.retries = self.options.retries.min(1);
-            let _ = self.exchange(&Request::ChannelOff(ChannelSelect::All));
-        }
-    }
-}
-
-impl<T: Transport> Meshworm<T> {
-    fn lock(&self) -> MutexGuard<'_, Inner<T>> {
-        lock(&self.inner)
-    }
-
-    fn call(&self, request: &Request) -> Result<Uplink, Error> {
-        self.lock().call(request)
-    }
-
-    fn call_ack(&self, request: &Request, name: &'static str) -> Result<(), Error> {
-        self.lock().call_ack(request, name)
-    }
-
-    /// The hardware the board's thermal protection is built for, read at the handshake
-    /// (`GetProvisioning`). Its model is [`crate::thermal::ThermalModel`]: the same code the
-    /// board runs, so a host can predict what the board will admit.
-    ///
-    /// ```
-    /// # #[cfg(feature = "sim")] {
-    /// use meshworm_driver::{thermal::ThermalModel, Meshworm, SimTransport};
-    /// let (transport, _sim) = SimTransport::builtin("paper", 1)?;
-    /// let board = Meshworm::builder().transport(transport).open()?;
-    /// let model = ThermalModel::new(&board.provisioning())?;
-    /// let (ms, _) = model.allowed_on_ms(model.cold(), 1.0, 1.0, 2000);
-    /// assert!(ms > 200); // the paper's 200 ms pulse fits from cold
-    /// # }
-    /// # Ok::<(), Box<dyn std::error::Error>>(())
-    /// ```
-    pub fn provisioning(&self) -> Provisioning {
-        self.lock().provisioning
-    }
-
-    /// Why the board last reset and how long it has run since (`GetBootInfo`; works even
-    /// when the `Booted` event was sent before this host opened the port).
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn boot_info(&self) -> Result<BootInfo, Error> {
-        match self.call(&Request::GetBootInfo)? {
-            Uplink::BootInfo(info) => Ok(info),
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            other => Err(unexpected("GetBootInfo", &other)),
-        }
-    }
-
-    /// What the board said about itself at the handshake.
-    pub fn info(&self) -> BoardInfo {
-        self.lock().info
-    }
-
-    /// The limits in force as last reported by the board (handshake, `get_limits`, `set_limits`).
-    pub fn limits(&self) -> Limits {
-        self.lock().limits
-    }
-
-    /// The session state.
-    pub fn session(&self) -> SessionState {
-        self.lock().session.clone()
-    }
-
-    /// The transport's clock now (wall time for serial, virtual time for the emulator).
-    pub fn now(&self) -> Duration {
-        self.lock().transport.now()
-    }
-
-    /// Link statistics so far.
-    pub fn stats(&self) -> LinkStats {
-        self.lock().stats
-    }
-
-    /// Runs `f` on the transport (e.g. to point a serial transport at a new path before
-    /// [`Meshworm::reconnect`]). The client's lock is held meanwhile.
-    pub fn with_transport<R>(&self, f: impl FnOnce(&mut T) -> R) -> R {
-        f(&mut self.lock().transport)
-    }
-
-    /// Sends any request and returns the board's reply as it came (`Nack`s and `Refused`
-    /// included). The typed methods are built on this; use it for raw protocol tests.
-    ///
-    /// # Errors
-    /// [`Error::Timeout`], [`Error::Disconnected`], [`Error::BoardReset`], [`Error::Io`].
-    pub fn request(&self, request: &Request) -> Result<Uplink, Error> {
-        self.call(request)
-    }
-
-    /// Feeds the watchdog now.
-    ///
-    /// # Errors
-    /// As [`Meshworm::request`], and [`Error::Refused`].
-    pub fn heartbeat(&self) -> Result<(), Error> {
-        let mut inner = self.lock();
-        inner.stats.heartbeats += 1;
-        inner.call_ack(&Request::Heartbeat, "Heartbeat")
-    }
-
-    /// Switches `channel` on for `on` at `duty` (bounded by the board's interlocks).
-    ///
-    /// # Errors
-    /// [`Error::Limit`] when a limit refuses it, naming the limit and what would have been
-    /// admitted (max on-time, max duty, cool-down, channel budget, heat budget, the thermal
-    /// protection's `Overheat`: a pulse is refused, never shortened), [`Error::Refused`] for
-    /// other refusals (`UnknownChannel`, `Busy`, `InvalidArgument`, `EmergencyStopped` …),
-    /// [`Error::InvalidArgument`] above 65 535 ms, and link errors.
-    pub fn pulse(&self, channel: u8, on: Duration, duty: Duty) -> Result<(), Error> {
-        let duration_ms = ms(on, "pulse")?;
-        self.call_ack(
-            &Request::Pulse(Pulse {
-                channel,
-                duration_ms,
-                duty,
-            }),
-            "Pulse",
-        )
-    }
-
-    /// Switches one channel off now (also cancels its pending pulse or closed loop).
-    ///
-    /// # Errors
-    /// [`Error::Refused`] (`UnknownChannel`) and link errors.
-    pub fn channel_off(&self, channel: u8) -> Result<(), Error> {
-        self.call_ack(
-            &Request::ChannelOff(ChannelSelect::One(channel)),
-            "ChannelOff",
-        )
-    }
-
-    /// Switches every channel off now.
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn all_off(&self) -> Result<(), Error> {
-        self.call_ack(&Request::ChannelOff(ChannelSelect::All), "ChannelOff")
-    }
-
-    /// Starts a gait (paper Fig. 9); see [`crate::gait`] for the short and long wave.
-    ///
-    /// # Errors
-    /// [`Error::Limit`] (max on-time, max duty, channel budget, a schedule inside the
-    /// cool-down), [`Error::Refused`] (`InvalidArgument`, `Busy` …) and link errors.
-    pub fn start_gait(&self, gait: &Gait) -> Result<(), Error> {
-        self.call_ack(&Request::StartGait(*gait), "StartGait")
-    }
-
-    /// Stops the running gait and switches its channels off.
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn stop_gait(&self) -> Result<(), Error> {
-        self.call_ack(&Request::StopGait, "StopGait")
-    }
-
-    /// Reads `count` hall channels from `first`.
-    ///
-    /// # Errors
-    /// [`Error::Refused`] (`UnknownChannel`, `InvalidArgument`) and link errors.
-    pub fn read_sensors(&self, first: u8, count: u8) -> Result<Sensors, Error> {
-        match self.call(&Request::ReadSensors(SensorWindow { first, count }))? {
-            Uplink::Sensors(sensors) => Ok(sensors),
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            Uplink::Refused(refusal) => Err(Error::Limit(refusal)),
-            other => Err(unexpected("ReadSensors", &other)),
-        }
-    }
-
-    /// Reads one hall channel.
-    ///
-    /// # Errors
-    /// As [`Meshworm::read_sensors`].
-    pub fn read_sensor(&self, channel: u8) -> Result<u16, Error> {
-        let sensors = self.read_sensors(channel, 1)?;
-        sensors.counts.as_slice().first().copied().ok_or_else(|| {
-            Error::Protocol(ProtocolError::UnexpectedReply {
-                request: "ReadSensors",
-                reply: "no reading in the reply".into(),
-            })
-        })
-    }
-
-    /// Subscribes to periodic telemetry (replaces any earlier subscription).
-    ///
-    /// # Errors
-    /// [`Error::Refused`] (`InvalidArgument`, `UnknownChannel`) and link errors.
-    pub fn subscribe(&self, subscription: &Subscription) -> Result<(), Error> {
-        self.call_ack(&Request::Subscribe(*subscription), "Subscribe")
-    }
-
-    /// Stops telemetry.
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn unsubscribe(&self) -> Result<(), Error> {
-        self.call_ack(&Request::Unsubscribe, "Unsubscribe")
-    }
-
-    /// Runs a closed-loop pulse and waits (feeding the watchdog) for its `ClosedLoopDone`
-    /// event, which it returns (and removes from the event queue).
-    ///
-    /// # Errors
-    /// [`Error::Limit`] / [`Error::Refused`] if the board refuses to start it (a closed loop
-    /// with any thermal headroom starts, and is cut at the last admissible tick with a
-    /// `SafetyTrip`), link errors, and [`Error::Timeout`] if the event does not come within
-    /// `max_on_ms` plus one request timeout per retry.
-    pub fn closed_loop_pulse(&self, pulse: &ClosedLoopPulse) -> Result<ClosedLoopDone, Error> {
-        let mut inner = self.lock();
-        inner.call_ack(&Request::ClosedLoopPulse(*pulse), "ClosedLoopPulse")?;
-        let grace = inner.options.timeout * (inner.options.retries + 1);
-        let start = inner.transport.now();
-        let deadline = start + Duration::from_millis(u64::from(pulse.max_on_ms)) + grace;
-        let channel = pulse.channel;
-        drop(inner);
-        // a session ridden out meanwhile (reconnect policy) ended the closed loop
-        let found = self.wait_until(deadline, &mut |e| {
-            matches!(e, Event::ClosedLoopDone(d) if d.channel == channel)
-                || matches!(e, Event::Reconnected(gap) if gap.lost_at >= start)
-        })?;
-        match found {
-            Some(Event::ClosedLoopDone(done)) => Ok(done),
-            Some(Event::Reconnected(gap)) => {
-                // the application sees the event too
-                self.lock()
-                    .events
-                    .push_front(Event::Reconnected(gap.clone()));
-                Err(Error::Interrupted(Box::new(gap)))
-            }
-            _ => {
-                let waited = self.now().saturating_sub(start);
-                Err(Error::Timeout {
-                    seq: self.lock().next_seq.wrapping_sub(1),
-                    waited,
-                    attempts: 1,
-                })
-            }
-        }
-    }
-
-    /// Reads the limits in force.
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn get_limits(&self) -> Result<Limits, Error> {
-        let mut inner = self.lock();
-        match inner.call(&Request::GetLimits)? {
-            Uplink::Limits(limits) => {
-                inner.limits = limits;
-                Ok(limits)
-            }
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            Uplink::Refused(refusal) => Err(Error::Limit(refusal)),
-            other => Err(unexpected("GetLimits", &other)),
-        }
-    }
-
-    /// Lowers the safety limits; returns the limits now in force.
-    ///
-    /// # Errors
-    /// [`Error::Limit`]`(LimitExceeded)` past a hard cap (naming the first field above its cap
-    /// and the cap), [`Error::Refused`]`(Busy)` below what is running now, and link errors.
-    pub fn set_limits(&self, limits: &Limits) -> Result<Limits, Error> {
-        let mut inner = self.lock();
-        match inner.call(&Request::SetLimits(*limits))? {
-            Uplink::Limits(limits) => {
-                inner.limits = limits;
-                let watchdog = Duration::from_millis(u64::from(limits.watchdog_ms));
-                if inner.options.heartbeat.is_none() {
-                    inner.heartbeat = (watchdog / 4).max(MIN_HEARTBEAT);
-                }
-                Ok(limits)
-            }
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            Uplink::Refused(refusal) => Err(Error::Limit(refusal)),
-            other => Err(unexpected("SetLimits", &other)),
-        }
-    }
-
-    /// Every channel off, gait stopped, closed loops aborted; latched on the board until the
-    /// next `Hello` ([`Meshworm::reconnect`]).
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn emergency_stop(&self) -> Result<(), Error> {
-        self.call_ack(&Request::EmergencyStop, "EmergencyStop")
-    }
-
-    /// Reads the board's counters.
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn counters(&self) -> Result<Counters, Error> {
-        match self.call(&Request::GetCounters)? {
-            Uplink::Counters(counters) => Ok(counters),
-            Uplink::Nack(code) => Err(Error::Refused(code)),
-            Uplink::Refused(refusal) => Err(Error::Limit(refusal)),
-            other => Err(unexpected("GetCounters", &other)),
-        }
-    }
-
-    /// Waits `duration` in the transport's time (virtual on the emulator, wall on a board),
-    /// feeding the watchdog and collecting telemetry and events.
-    ///
-    /// # Errors
-    /// Link errors, and [`Error::BoardReset`] if the board reset meanwhile.
-    pub fn sleep(&self, duration: Duration) -> Result<(), Error> {
-        let deadline = self.now() + duration;
-        self.wait_until(deadline, &mut |_| false).map(|_| ())
-    }
-
-    /// Waits at most `timeout` (transport time) for an event matching `matches`, feeding the
-    /// watchdog meanwhile; returns it (removed from the queue), or `None` on timeout. Events
-    /// already queued are considered first.
-    ///
-    /// # Errors
-    /// Link errors, and [`Error::BoardReset`].
-    pub fn wait_event(
-        &self,
-        timeout: Duration,
-        mut matches: impl FnMut(&Event) -> bool,
-    ) -> Result<Option<Event>, Error> {
-        let deadline = self.now() + timeout;
-        self.wait_until(deadline, &mut matches)
-    }
-
-    fn wait_until(
-        &self,
-        deadline: Duration,
-        matches: &mut dyn FnMut(&Event) -> bool,
-    ) -> Result<Option<Event>, Error> {
-        loop {
-            // Slices keep other handles (facade objects, the heartbeat thread) responsive.
-            let mut inner = self.lock();
-            let now = inner.transport.now();
-            let slice_end = deadline.min(now + SLEEP_SLICE);
-            match inner.pump_until(slice_end, matches) {
-                Ok(Some(event)) => return Ok(Some(event)),
-                Ok(None) => {}
-                // the reconnect policy rides it out (or gives up with the error)
-                Err(lost) if inner.rides_out(&lost) => {
-                    inner.ride_out(lost)?;
-                    continue;
-                }
-                Err(e) => return Err(e),
-            }
-            if inner.transport.now() >= deadline {
-                return Ok(None);
-            }
-        }
-    }
-
-    /// Reads whatever the board has sent by now without waiting (events and telemetry).
-    ///
-    /// # Errors
-    /// Link errors.
-    pub fn poll(&self) -> Result<(), Error> {
-        let mut inner = self.lock();
-        if inner.read_once(Duration::ZERO, None)?.is_some() {
-            inner.stats.stale_replies += 1;
-        }
-        Ok(())
-    }
-
-    /// Takes every queued event.
-    pub fn take_events(&self) -> Vec<Event> {
-        self.lock().events.drain(..).collect()
-    }
-
-    /// Takes the oldest queued event.
-    pub fn next_event(&self) -> Option<Event> {
-        self.lock().events.pop_front()
-    }
-
-    /// Takes every buffered telemetry frame, oldest first.
-    pub fn take_telemetry(&self) -> Vec<Telemetry> {
-        self.lock().telemetry.drain(..).collect()
-    }
-
-    /// Telemetry frames the host dropped because its ring was full (the board's own drops are
-    /// in [`Telemetry::dropped`] and [`Counters::telemetry_dropped`]).
-    pub fn telemetry_dropped(&self) -> u64 {
-        self.lock().telemetry_dropped
-    }
-
-    /// Re-opens the transport if it was disconnected, then handshakes again. Works after a
-    /// disconnect, a board reset, or on an open session (a fresh `Hello` also clears an
-    /// emergency stop).
-    ///
-    /// # Errors
-    /// As [`Builder::open`].
-    pub fn reconnect(&self) -> Result<BoardInfo, ConnectError> {
-        let mut inner = self.lock();
-        if matches!(inner.session, SessionState::Disconnected(_)) {
-            inner.transport.reopen()?;
-        }
-        let result = inner.handshake();
-        if let Err(ConnectError::Transport(TransportError::Disconnected(why))) = &result {
-            inner.session = SessionState::Disconnected(why.clone());
-        }
-        if result.is_ok() {
-            // a Hello the application asked for: its earlier limits and subscription are gone
-            // on purpose, so the reconnect policy does not put them back later
-            inner.recovery.forget_settings();
-        }
-        result
-    }
-
-    /// Switches every channel off and closes this handle (the session ends when the last
-    /// handle is dropped).
-    ///
-    /// # Errors
-    /// Link errors from the final `ChannelOff(All)`.
-    pub fn close(self) -> Result<(), Error> {
-        self.all_off()
     }
 }

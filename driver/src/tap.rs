@@ -111,7 +111,7 @@ pub struct TappedFrame<'a> {
 }
 
 /// Why a tap could not take a frame (e.g. the recording's disk is full). The tapped transport
-/// turns it into [`TransportError::Io`], so the session fails loudly instead of losing data.
+/// turns it into [`TransportError::Tap`], so the session fails loudly instead of losing data.
 #[derive(Debug, thiserror::Error)]
 #[error("link tap: {0}")]
 pub struct TapError(pub String);
@@ -307,7 +307,7 @@ impl<T: Transport, P: Tap> Tapped<T, P> {
 }
 
 fn tap_failed(error: TapError) -> TransportError {
-    TransportError::Io(std::io::Error::other(error.to_string()))
+    TransportError::Tap(error)
 }
 
 impl<T: Transport, P: Tap> Transport for Tapped<T, P> {
@@ -453,7 +453,13 @@ mod tests {
         let mut frame = [0u8; REQUEST_FRAME_MAX];
         let n = encode_frame(1, &Request::Heartbeat, &mut frame).unwrap();
         let e = t.send(&frame[..n]).unwrap_err();
-        assert!(e.to_string().contains("disk full"), "{e}");
+        // the tap's own words are the cause, not flattened into the transport's message
+        assert!(
+            matches!(&e, TransportError::Tap(TapError(why)) if why == "disk full"),
+            "{e:?}"
+        );
+        let cause = std::error::Error::source(&e).map(ToString::to_string);
+        assert_eq!(cause.as_deref(), Some("link tap: disk full"));
         // the frame still went out: its Ack is there
         assert!(!t.inner().queue.is_empty());
     }

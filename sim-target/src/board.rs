@@ -54,7 +54,8 @@
 //!   UART's TX interrupt), so a slow line backs up into the firmware's own queue exactly as on
 //!   the real board.
 //! * **Channel count**: the firmware's channel count is a const generic; the scene's channel
-//!   count picks the smallest of N = 8, 32, 128, 256 that fits. Gates beyond the scene's
+//!   count picks the smallest of N = 8, 32, 128, 255 that fits (255 at most: the wire
+//!   reserves channel 255 for "all"). Gates beyond the scene's
 //!   channels are unconnected.
 //!
 //! # Example: a Hello exchange on the pins-only scene
@@ -90,20 +91,26 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use meshworm_firmware::{Config, Firmware, HallAdc, Millis};
+use meshworm_firmware::{Config, Firmware, Millis};
 use meshworm_protocol::{Counters, ResetCause};
 
-use crate::camera::{Camera, CameraFrame, CameraSpec, MAX_QUEUED_FRAMES};
-use crate::clock::{NS_PER_TICK, VirtualTime, deadline_tick, firmware_millis};
-use crate::physics::{PhysicsError, Truth, World};
+use crate::camera::{Camera, CameraFrame};
+use crate::clock::{NS_PER_TICK, VirtualTime};
+use crate::physics::{PhysicsError, World};
 use crate::scene::Scene;
 use crate::uart::UartLine;
+
+mod event_loop;
+mod peripherals;
+
+pub use peripherals::{Adc, AdcError, Gate, GateEdge, GateStats, Recording, Sample};
 
 /// Top count of the emulated PWM timers: a duty of `PWM_TOP` is fully on.
 pub const PWM_TOP: u16 = 1000;
 
-/// The largest channel count the board can be built with.
-pub const MAX_CHANNELS: usize = 256;
+/// The largest channel count the board can be built with: the protocol's
+/// ([`meshworm_protocol::MAX_CHANNELS`], 255: channel 255 means "all").
+pub const MAX_CHANNELS: usize = meshworm_protocol::MAX_CHANNELS;
 
 /// Longest stretch the board integrates the physics in one `World::advance` call when nothing
 /// happens (keeps a long idle advance responsive for [`Sim::advance_until`] conditions).
@@ -114,9 +121,10 @@ const TX_CHUNK: usize = 256;
 
 /// Why the emulated board could not be built or run.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// The physics model reported an error (a model violation, not a rounding overshoot).
-    #[error("physics: {0}")]
+    #[error("the physics model failed")]
     Physics(#[from] PhysicsError),
     /// The scene asks for more MOSFET channels than any firmware build supports.
     #[error("scene has {channels} channels; the board supports at most {MAX_CHANNELS}")]
@@ -140,132 +148,8 @@ pub enum SimError {
         message: String,
     },
 }
-
-/// An emulated MOSFET gate driven by a PWM output: the board reads its duty after each firmware
-/// call.
-///
-/// ```
-/// use embedded_hal::pwm::SetDutyCycle;
-/// use meshworm_sim::board::{Gate, PWM_TOP};
-/// let mut gate = Gate::default();
-/// gate.set_duty_cycle_fraction(1, 2).unwrap();
-/// assert_eq!(gate.duty(), PWM_TOP / 2);
-/// assert_eq!(gate.fraction(), 0.5);
-/// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Gate {
-    duty: u16,
-}
-
-impl Gate {
-    /// The duty now, in counts of [`PWM_TOP`].
-    pub fn duty(&self) -> u16 {
-        self.duty
-    }
-
-    /// The duty now as a fraction in [0, 1].
-    pub fn fraction(&self) -> f64 {
-        f64::from(self.duty.min(PWM_TOP)) / f64::from(PWM_TOP)
-    }
-}
-
-impl embedded_hal::pwm::ErrorType for Gate {
-    type Error = core::convert::Infallible;
-}
-
-impl embedded_hal::pwm::SetDutyCycle for Gate {
-    fn max_duty_cycle(&self) -> u16 {
-        PWM_TOP
-    }
-
-    fn set_duty_cycle(&mut self, duty: u16) -> Result<(), Self::Error> {
-        self.duty = duty.min(PWM_TOP);
-        Ok(())
-    }
-}
-
-/// Why an emulated ADC read failed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-pub enum AdcError {
-    /// The channel is not wired on this board.
-    #[error("ADC channel {channel} is not wired (board has {channels})")]
-    NoSuchChannel {
-        /// Channel asked for.
-        channel: u8,
-        /// Channels wired.
-        channels: usize,
-    },
-}
-
-/// The emulated 10-bit hall-sensor ADC: each read samples the world at that instant.
-#[derive(Debug, Clone)]
-pub struct Adc {
-    world: Arc<Mutex<World>>,
-    channels: usize,
-}
-
-impl HallAdc for Adc {
-    type Error = AdcError;
-
-    fn read(&mut self, channel: u8) -> Result<u16, Self::Error> {
-        if usize::from(channel) >= self.channels {
-            return Err(AdcError::NoSuchChannel {
-                channel,
-                channels: self.channels,
-            });
-        }
-        Ok(lock(&self.world).hall_counts(usize::from(channel)))
-    }
-}
-
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
-
-/// One gate switching edge, for the gate history.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GateEdge {
-    /// When (virtual time since power-on).
-    pub time: Duration,
-    /// Which channel.
-    pub channel: usize,
-    /// The duty from then on, in [0, 1].
-    pub duty: f64,
-}
-
-/// Statistics of the gate history, for interlock tests.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct GateStats {
-    /// Longest single on-time observed per channel (a channel still on counts up to now).
-    pub max_on: Vec<Duration>,
-    /// Most channels on at the same time.
-    pub max_channels_on: usize,
-    /// On-edges per channel.
-    pub pulses: Vec<u32>,
-    /// ∫ duty dt per channel: full-duty-equivalent on-time (mean power ∝ duty under PWM).
-    pub full_duty_equivalent: Vec<Duration>,
-}
-
-/// One recorder sample.
-#[derive(Debug, Clone)]
-pub struct Sample {
-    /// The ground truth at the sample instant.
-    pub truth: Truth,
-    /// The gate duties at the sample instant.
-    pub duties: Vec<f64>,
-}
-
-/// Ground truth sampled at a fixed virtual-time interval, plus peaks seen at the samples.
-#[derive(Debug, Clone)]
-pub struct Recording {
-    /// Sampling interval.
-    pub interval: Duration,
-    /// The samples, in time order (the first at the instant recording started).
-    pub samples: Vec<Sample>,
-    /// Hottest coil temperature seen at any sample (°C).
-    pub peak_coil_temperature_c: f64,
-    /// Hottest mesh contact temperature seen at any sample (°C).
-    pub peak_mesh_temperature_c: f64,
 }
 
 /// What the event loop watches besides the firmware's own events.
@@ -285,7 +169,7 @@ enum Core {
     N8(Box<Firmware<Gate, Adc, 8>>),
     N32(Box<Firmware<Gate, Adc, 32>>),
     N128(Box<Firmware<Gate, Adc, 128>>),
-    N256(Box<Firmware<Gate, Adc, 256>>),
+    N255(Box<Firmware<Gate, Adc, 255>>),
 }
 
 macro_rules! with_core {
@@ -294,7 +178,7 @@ macro_rules! with_core {
             Core::N8($fw) => $body,
             Core::N32($fw) => $body,
             Core::N128($fw) => $body,
-            Core::N256($fw) => $body,
+            Core::N255($fw) => $body,
         }
     };
 }
@@ -333,8 +217,8 @@ impl Core {
                 cause,
             )))
         } else if channels <= MAX_CHANNELS {
-            Core::N256(Box::new(Firmware::new(
-                [Gate::default(); 256],
+            Core::N255(Box::new(Firmware::new(
+                [Gate::default(); 255],
                 adc,
                 config,
                 now,
@@ -588,7 +472,7 @@ impl Sim {
         self.channels
     }
 
-    /// The firmware build's channel count (the const generic N: 8, 32, 128 or 256).
+    /// The firmware build's channel count (the const generic N: 8, 32, 128 or 255).
     pub fn firmware_channels(&self) -> usize {
         self.core.gates().len()
     }
@@ -724,394 +608,6 @@ impl Sim {
     pub fn advance_until_uart(&mut self, limit: Duration) -> Result<bool, SimError> {
         let end = self.now.saturating_add(limit);
         self.run(end, Watch::Uart, &mut |s| s.uart_available() > 0)
-    }
-
-    /// The event loop.
-    fn run(
-        &mut self,
-        end: VirtualTime,
-        watch: Watch,
-        cond: &mut dyn FnMut(&Sim) -> bool,
-    ) -> Result<bool, SimError> {
-        let check = watch != Watch::None;
-        if check && cond(self) {
-            return Ok(true);
-        }
-        while self.now < end {
-            let next = self.next_event(end, watch);
-            if next > self.now {
-                let until = next.seconds();
-                lock(&self.world).advance(until, &self.duties)?;
-                self.account_gates(next);
-                self.now = next;
-            }
-            if self.firmware_due() {
-                self.run_firmware();
-            }
-            if let Some(t) = self.next_sample
-                && t <= self.now
-            {
-                self.take_sample();
-            }
-            self.take_camera_frame();
-            if check && cond(self) {
-                return Ok(true);
-            }
-        }
-        Ok(false)
-    }
-
-    /// The earliest instant something happens, capped at `end`.
-    fn next_event(&self, end: VirtualTime, watch: Watch) -> VirtualTime {
-        let now = self.now.ns();
-        let first_free_tick = self.last_tick + 1;
-        let mut next = end.ns();
-        if watch == Watch::Condition {
-            next = next.min(now.saturating_add(IDLE_CHUNK_NS));
-        }
-        if watch != Watch::None
-            && let Some(t) = self.board_to_host.next_arrival_after(now)
-        {
-            next = next.min(t);
-        }
-        // a poll runs at a whole tick after the firmware's last call, never in the past
-        let first_free_tick = first_free_tick.max(self.now.tick_ceil());
-        if let Some(t) = self.host_to_board.delimiter_arrival_ns() {
-            // a complete frame: the firmware takes it at once
-            next = next.min(t);
-        }
-        if let Some(t) = self.host_to_board.front_arrival_ns() {
-            let tick = t.div_ceil(NS_PER_TICK).max(first_free_tick);
-            next = next.min(tick.saturating_mul(NS_PER_TICK));
-        }
-        if let Some(Millis(d)) = self.core.next_deadline() {
-            let tick = deadline_tick(self.last_tick, d).max(first_free_tick);
-            next = next.min(tick.saturating_mul(NS_PER_TICK));
-        }
-        if self.tx_backlog {
-            next = next.min(first_free_tick.saturating_mul(NS_PER_TICK));
-        }
-        if let Some(t) = self.next_sample {
-            next = next.min(t.ns());
-        }
-        if let Some(camera) = &self.camera {
-            next = next.min(u64::try_from(camera.next_time().as_nanos()).unwrap_or(u64::MAX));
-        }
-        VirtualTime::from_ns(next.max(now))
-    }
-
-    fn tick_due(&self, tick: u64) -> bool {
-        let tick_ns = tick.saturating_mul(NS_PER_TICK);
-        self.tx_backlog
-            || self
-                .host_to_board
-                .front_arrival_ns()
-                .is_some_and(|t| t <= tick_ns)
-            || self
-                .core
-                .next_deadline()
-                .is_some_and(|Millis(d)| deadline_tick(self.last_tick, d) <= tick)
-    }
-
-    /// Whether the firmware runs at the current instant: a host frame's delimiter has arrived
-    /// (RX), or this is a whole tick after the firmware's last call at which a deadline, a
-    /// transmit backlog or a partial frame's bytes are due (timer).
-    fn firmware_due(&self) -> bool {
-        let now = self.now.ns();
-        if self
-            .host_to_board
-            .delimiter_arrival_ns()
-            .is_some_and(|t| t <= now)
-        {
-            return true;
-        }
-        self.now.is_tick() && {
-            let tick = self.now.tick_floor();
-            tick > self.last_tick && self.tick_due(tick)
-        }
-    }
-
-    /// Runs the firmware at the current instant (the physics is already here): `receive` with
-    /// every host byte that has arrived, else `poll`, at firmware time `Millis(⌊now⌋)`; then
-    /// drains its transmit queue and reads the gates back, both at this instant.
-    fn run_firmware(&mut self) {
-        let now_ns = self.now.ns();
-        let tick = self.now.tick_floor();
-        let now = Millis(firmware_millis(tick));
-        self.rx_scratch.clear();
-        if self
-            .host_to_board
-            .drain_arrived_into(now_ns, &mut self.rx_scratch)
-            > 0
-        {
-            // `receive` also runs everything `poll` runs, before and after the frames
-            self.core.receive(now, &self.rx_scratch);
-        } else {
-            self.core.poll(now);
-        }
-        self.last_tick = self.last_tick.max(tick);
-        self.drain_tx(now_ns);
-        self.read_gates(now_ns);
-    }
-
-    /// Takes what the board → host line can carry before the next tick from the firmware; if
-    /// the firmware still has bytes queued, the board comes back at the next tick for more.
-    fn drain_tx(&mut self, now_ns: u64) {
-        let horizon = (now_ns / NS_PER_TICK)
-            .saturating_add(1)
-            .saturating_mul(NS_PER_TICK);
-        while self.core.tx_pending() > 0 {
-            let room = self
-                .board_to_host
-                .room_before(now_ns, horizon)
-                .min(TX_CHUNK);
-            if room == 0 {
-                break;
-            }
-            let n = self.core.transmit(&mut self.tx_scratch[..room]);
-            if n == 0 {
-                break;
-            }
-            if !self.link_cut {
-                self.board_to_host.write(now_ns, &self.tx_scratch[..n]);
-            }
-        }
-        self.tx_backlog = self.core.tx_pending() > 0;
-    }
-
-    /// Reads the gate duties back from the firmware's HAL objects and records edges.
-    fn read_gates(&mut self, at_ns: u64) {
-        let gates = self.core.gates();
-        let mut on = 0;
-        for (ch, gate) in gates.iter().enumerate().take(self.channels) {
-            let duty = gate.fraction();
-            if duty > 0.0 {
-                on += 1;
-            }
-            let old = self.duties[ch];
-            if duty != old {
-                self.duties[ch] = duty;
-                if old == 0.0 {
-                    self.on_since[ch] = Some(at_ns);
-                    self.stats.pulses[ch] += 1;
-                } else if duty == 0.0
-                    && let Some(start) = self.on_since[ch].take()
-                {
-                    let on = Duration::from_nanos(at_ns.saturating_sub(start));
-                    if on > self.stats.max_on[ch] {
-                        self.stats.max_on[ch] = on;
-                    }
-                }
-                if let Some(h) = self.history.as_mut() {
-                    h.push(GateEdge {
-                        time: Duration::from_nanos(at_ns),
-                        channel: ch,
-                        duty,
-                    });
-                }
-            }
-        }
-        self.stats.max_channels_on = self.stats.max_channels_on.max(on);
-    }
-
-    /// Integrates duty (mean coil power of a PWM-switched current source ∝ duty) over the interval that ends at `next` (gates constant over it).
-    fn account_gates(&mut self, next: VirtualTime) {
-        let dt = next.ns().saturating_sub(self.now.ns());
-        for (ch, &duty) in self.duties.iter().enumerate() {
-            if duty > 0.0 {
-                let add = Duration::from_nanos((duty * dt as f64).round() as u64);
-                self.stats.full_duty_equivalent[ch] += add;
-            }
-        }
-    }
-
-    /// Ground truth now: per-segment temperature, phase, radius, length, position; energy drawn.
-    pub fn truth(&self) -> Truth {
-        lock(&self.world).truth()
-    }
-
-    /// Electrical energy drawn from the supply since power-on (J), from the ground truth.
-    pub fn energy_j(&self) -> f64 {
-        lock(&self.world).truth().energy_j
-    }
-
-    /// Runs `f` on the physics world (for ground-truth queries beyond [`Sim::truth`]). Do not
-    /// advance the world from here: the board owns its time.
-    pub fn with_world<R>(&self, f: impl FnOnce(&World) -> R) -> R {
-        f(&lock(&self.world))
-    }
-
-    /// The firmware's counters (the same ones `GetCounters` reports), read through the sim API.
-    pub fn firmware_counters(&self) -> Counters {
-        self.core.counters()
-    }
-
-    /// The firmware's own bounds on `channel`'s wire and mesh temperatures now (°C at its rated
-    /// ambient; see `meshworm_firmware::thermal`), read through the sim API, for comparing the
-    /// board's estimate with the ground truth.
-    pub fn firmware_thermal_bounds_c(&self, channel: u8) -> Option<(f64, f64)> {
-        self.core
-            .thermal_bounds_c(channel, Millis(firmware_millis(self.now.tick_floor())))
-    }
-
-    /// The emulated MOSFET gate duties now, one per wired channel, each in [0, 1].
-    pub fn gate_duties(&self) -> Vec<f64> {
-        self.duties.clone()
-    }
-
-    /// The gate duties now, without allocating.
-    pub fn gate_duties_slice(&self) -> &[f64] {
-        &self.duties
-    }
-
-    /// Statistics of every gate edge since power-on (longest on-time per channel, most channels
-    /// on at once, pulses, full-duty-equivalent on-time); a channel still on counts up to now.
-    pub fn gate_stats(&self) -> GateStats {
-        let mut stats = self.stats.clone();
-        for (ch, since) in self.on_since.iter().enumerate() {
-            if let Some(start) = since {
-                let on = Duration::from_nanos(self.now.ns().saturating_sub(*start));
-                if on > stats.max_on[ch] {
-                    stats.max_on[ch] = on;
-                }
-            }
-        }
-        stats
-    }
-
-    /// Starts keeping every gate edge from now on (see [`Sim::gate_history`]).
-    pub fn record_gate_history(&mut self) {
-        if self.history.is_none() {
-            self.history = Some(Vec::new());
-        }
-    }
-
-    /// The gate edges recorded since [`Sim::record_gate_history`] (empty if not enabled).
-    pub fn gate_history(&self) -> &[GateEdge] {
-        self.history.as_deref().unwrap_or(&[])
-    }
-
-    /// Starts sampling the truth every `interval` of virtual time (the first sample now),
-    /// replacing any earlier recording. A zero interval stops recording.
-    pub fn start_recording(&mut self, interval: Duration) {
-        if interval.is_zero() {
-            self.recording = None;
-            self.next_sample = None;
-            return;
-        }
-        self.recording = Some(Recording {
-            interval,
-            samples: Vec::new(),
-            peak_coil_temperature_c: f64::NEG_INFINITY,
-            peak_mesh_temperature_c: f64::NEG_INFINITY,
-        });
-        self.next_sample = Some(self.now);
-        self.take_sample();
-    }
-
-    /// The recording so far, if recording.
-    pub fn recording(&self) -> Option<&Recording> {
-        self.recording.as_ref()
-    }
-
-    /// Stops recording and hands the recording over.
-    pub fn take_recording(&mut self) -> Option<Recording> {
-        self.next_sample = None;
-        self.recording.take()
-    }
-
-    fn take_sample(&mut self) {
-        let truth = self.truth();
-        let duties = self.duties.clone();
-        if let Some(rec) = self.recording.as_mut() {
-            for seg in &truth.segments {
-                rec.peak_coil_temperature_c = rec.peak_coil_temperature_c.max(seg.temperature_c);
-            }
-            rec.peak_mesh_temperature_c = rec
-                .peak_mesh_temperature_c
-                .max(truth.mesh_temperature_max_c);
-            rec.samples.push(Sample { truth, duties });
-            self.next_sample = Some(self.now.saturating_add(rec.interval));
-        }
-    }
-
-    /// Films the body with an emulated camera from now on (see [`crate::camera`]): a frame at
-    /// every frame instant of virtual time, queued for [`Sim::take_camera_frames`]. Replaces
-    /// any camera attached before. The camera's noise has its own stream of the board's seed.
-    pub fn attach_camera(&mut self, spec: CameraSpec) {
-        self.camera = Some(Camera::new(spec, self.seed, self.now()));
-        self.take_camera_frame();
-    }
-
-    /// The camera attached, if any.
-    pub fn camera(&self) -> Option<&CameraSpec> {
-        self.camera.as_ref().map(Camera::spec)
-    }
-
-    /// Takes the camera frames queued so far, oldest first.
-    pub fn take_camera_frames(&mut self) -> Vec<CameraFrame> {
-        self.camera_frames.drain(..).collect()
-    }
-
-    /// Camera frames dropped because more than [`MAX_QUEUED_FRAMES`] waited to be taken.
-    pub fn camera_frames_dropped(&self) -> u64 {
-        self.camera_dropped
-    }
-
-    fn take_camera_frame(&mut self) {
-        let due = self
-            .camera
-            .as_ref()
-            .is_some_and(|c| c.next_time() <= self.now());
-        if !due {
-            return;
-        }
-        let truth = self.truth();
-        if let Some(camera) = self.camera.as_mut() {
-            while camera.next_time() <= self.now.as_duration() {
-                if self.camera_frames.len() >= MAX_QUEUED_FRAMES {
-                    self.camera_frames.pop_front();
-                    self.camera_dropped += 1;
-                }
-                self.camera_frames.push_back(camera.capture(&truth));
-            }
-        }
-    }
-
-    /// Emulated reset (brown-out, watchdog, reset pin): the firmware restarts from scratch — all
-    /// gates off at this instant, `Booted{cause}` queued — while the physics keeps going.
-    pub fn reset(&mut self, cause: ResetCause) {
-        let adc = Adc {
-            world: Arc::clone(&self.world),
-            channels: self.scene.board.adc_channels,
-        };
-        let tick = self.now.tick_floor();
-        // The scene was validated when the board was built, so this cannot fail; keep the old
-        // firmware if it somehow does.
-        if let Ok(core) = Core::new(
-            &self.scene,
-            self.config,
-            adc,
-            Millis(firmware_millis(tick)),
-            cause,
-        ) {
-            self.core = core;
-            self.resets += 1;
-            self.read_gates(self.now.ns());
-            // The restarted firmware first runs at the next whole tick (or this one, if it is
-            // a whole tick), where its Booted event goes out.
-            self.last_tick = if self.now.is_tick() {
-                tick.saturating_sub(1)
-            } else {
-                tick
-            };
-            self.tx_backlog = true;
-        }
-    }
-
-    /// How many times the board was reset through [`Sim::reset`].
-    pub fn resets(&self) -> u32 {
-        self.resets
     }
 }
 

@@ -11,7 +11,8 @@ use meshworm_protocol::{
     ResetCause, SCHEMA_HASH, UPLINK_FRAME_MAX, Uplink, encode_frame,
 };
 use meshworm_sim::clock::NS_PER_TICK;
-use meshworm_sim::host::SimHost;
+mod host_support;
+use host_support::SimHost;
 use meshworm_sim::link::lock_sim;
 use meshworm_sim::scene::Scene;
 use meshworm_sim::{Sim, SimPort, shared};
@@ -324,7 +325,9 @@ fn reset_restarts_the_firmware_and_keeps_the_physics() {
         assert_eq!(s.resets(), 1);
         before
     };
-    host.sleep(Duration::from_millis(50)).ok(); // heartbeats get NoSession Nacks: fine
+    // the driver reads the Booted event and stops there (the session is gone): fine
+    host.sleep(Duration::from_millis(50)).ok();
+    lock_sim(&sim).advance(Duration::from_millis(50)).unwrap();
     assert!(
         host.events()
             .iter()
