@@ -410,6 +410,7 @@ impl<T: Transport + 'static> Meshworm<T> {
                 mesh_time_constant_ms: 0,
                 mesh_limit_dc: 0,
                 pwm_hz: 0,
+                mesh_contact_uw_per_k: 0,
             },
             limits: placeholder,
             session: SessionState::Disconnected("not yet connected".into()),

@@ -126,27 +126,30 @@ impl Config {
         max_duty: Duty::FULL,
     };
 
-    /// The hardware of the paper's robot, as the ATmega88PA board is provisioned for it: a
-    /// 400 mA current-regulated drive into 0.65 m of 100 µm NiTi wire (Flexinol LT: 126 Ω/m
-    /// martensite, ×1.25 austenite; 6450 kg/m³, 837 J/(kg·K), 24.2 kJ/kg latent, A_f 78 °C;
-    /// `shared/reference/physics.md`), in still air (h = 135 W/(m²·K)), rated for 25 °C;
-    /// wire limit 150 °C ("Nitinol actuators are very easily damaged if … the temperature
-    /// exceeds 150 °C", nitinolactuators.com); the polyester mesh at the coil reaching half the
-    /// wire's excess temperature with a 3 s lag, limit 70 °C (its glass transition); 1 kHz PWM.
+    /// The hardware of the paper's robot, as the ATmega88PA board is provisioned for it (the
+    /// emulator's `paper` scene, `sim-target/scenes/paper.toml`, gives every figure's source): a
+    /// 400 mA current-regulated drive into 0.65 m of 100 µm NiTi wire (Flexinol LT: 126 Ω/m in
+    /// austenite, ×0.8 in martensite; 6450 kg/m³, 837 J/(kg·K), 24.2 kJ/kg latent; A_f 78 °C
+    /// raised 12.5 K by the coil's load; `shared/reference/physics.md`), its turns shielding
+    /// each other in room air (16.3 mW/K to the air), on a polyester mesh node (6.6 mW/K
+    /// contact, 10 mJ/K, 5.8 mW/K to the air: coupling 0.533, 806 ms), rated for 25 °C; wire
+    /// limit 150 °C ("Nitinol actuators are very easily damaged if … the temperature exceeds
+    /// 150 °C", nitinolactuators.com), mesh limit 70 °C (its glass transition); 1 kHz PWM.
     pub const PAPER_COIL: Provisioning = Provisioning {
         drive_current_ma: 400,
-        resistance_martensite_mohm: 81_900,
-        resistance_austenite_mohm: 102_376,
+        resistance_martensite_mohm: 65_520,
+        resistance_austenite_mohm: 81_900,
         heat_capacity_uj_per_k: 27_560,
-        conductance_uw_per_k: 27_567,
+        conductance_uw_per_k: 16_319,
         latent_heat_uj: 796_853,
-        austenite_finish_dc: 780,
+        austenite_finish_dc: 905,
         wire_limit_dc: 1500,
         rated_ambient_dc: 250,
-        mesh_coupling_permille: 500,
-        mesh_time_constant_ms: 3000,
+        mesh_coupling_permille: 533,
+        mesh_time_constant_ms: 806,
         mesh_limit_dc: 700,
         pwm_hz: 1000,
+        mesh_contact_uw_per_k: 6_600,
     };
 
     /// The 8-channel ATmega88PA board (8 MOSFET channels, 8 10-bit hall inputs, PWM gates on

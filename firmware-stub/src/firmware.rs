@@ -581,9 +581,9 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
     /// #     fn set_low(&mut self) -> Result<(), Self::Error> { Ok(()) }
     /// #     fn set_high(&mut self) -> Result<(), Self::Error> { Ok(()) }
     /// # }
-    /// // 664 bytes on a 64-bit host (less on AVR): fits the ATmega88PA's 1 KiB SRAM with room
+    /// // 672 bytes on a 64-bit host (less on AVR): fits the ATmega88PA's 1 KiB SRAM with room
     /// // for the stack
-    /// assert!(Firmware::<OnOff<Pin>, NoAdc, 8>::state_size() <= 664);
+    /// assert!(Firmware::<OnOff<Pin>, NoAdc, 8>::state_size() <= 672);
     /// ```
     #[must_use]
     pub const fn state_size() -> usize {
@@ -1287,7 +1287,7 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
             .duty
             .permille()
             .min(self.state.limits.max_duty.permille());
-        let on_ms = u32::from(gait.pulse_ms.min(self.state.limits.max_on_ms));
+        let on_ms = gait::slot_pulse_ms(&gait).min(u32::from(self.state.limits.max_on_ms));
         if permille == 0 || on_ms == 0 {
             return Ok(());
         }

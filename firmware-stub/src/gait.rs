@@ -6,16 +6,25 @@
 //! drifts). In slot `k`, wave `w` (`0 ≤ w < waves`) contracts the `wave_length` consecutive
 //! segments starting at `k + ⌊w · segments / waves⌋` (mod `segments`); with
 //! [`Direction::Backward`] segment `s` is mirrored to `segments − 1 − s`. Every contracted
-//! segment is pulsed for `pulse_ms` at `duty` at the start of its slot.
+//! segment is pulsed at `duty` at the start of its slot, for [`slot_pulse_ms`]: `pulse_ms` is
+//! the drive of one **contraction**, and a contraction of a wave `wave_length` slots long is
+//! driven in `wave_length` equal parts, one per slot.
+//!
+//! Why split the pulse: the paper drives its gaits with 400 mA × 200 ms pulses (§IV-A) and
+//! contracts two adjacent segments at a time in the long wave. Read literally — a full pulse
+//! in each of a segment's two slots — each coil would take 2 × 2.5 J per 2.5 s cycle; the
+//! emulated paper coil then never cools below ≈ 79 °C, never returns to martensite and peaks
+//! at ≈ 207 °C, past its 150 °C damage limit (with the protection switched off; with it on,
+//! the thermal bound clips every second pulse). One full pulse at the first slot only would
+//! make the long wave the short wave shifted by one slot. Splitting the contraction's 200 ms
+//! over its two slots keeps the heat per segment and cycle of the short wave while holding two
+//! segments contracted at a time, the most plausible reading of the paper's long wave.
 //!
 //! The interlocks still hold for gait pulses: a pulse that would take its segment's thermal
 //! bounds ([`crate::thermal`]) or its heat account past a limit is **clipped** so it ends at
 //! the last admissible millisecond, or skipped if less than [`MIN_CLIPPED_PULSE_MS`] of
 //! headroom is left; either is reported as `SafetyTrip{WireTemperature | MeshTemperature |
-//! HeatBudget}` and the gait goes on. This matters for the long wave, where each segment is
-//! pulsed in two consecutive slots: with the paper's timing (500 ms slots, 200 ms full-drive
-//! pulses) on the paper's coil, the second pulse of each pair is clipped by the wire bound
-//! (to 124 ms in the first cycle, ≈ 70 ms once the cycle repeats).
+//! HeatBudget}` and the gait goes on.
 //!
 //! ```
 //! use meshworm_firmware::gait::{contracts, short_wave, long_wave};
@@ -167,6 +176,24 @@ pub const fn contracted_count(gait: &Gait, slot: u8) -> u16 {
         segment += 1;
     }
     count
+}
+
+/// The pulse of one slot, milliseconds: `⌈pulse_ms / wave_length⌉` (the contraction's drive
+/// split over the slots it lasts; see the [module docs](self)).
+///
+/// ```
+/// use meshworm_firmware::gait::{slot_pulse_ms, PAPER_LONG_WAVE, PAPER_SHORT_WAVE};
+/// assert_eq!(slot_pulse_ms(&PAPER_SHORT_WAVE), 200);
+/// assert_eq!(slot_pulse_ms(&PAPER_LONG_WAVE), 100);
+/// ```
+#[must_use]
+pub const fn slot_pulse_ms(gait: &Gait) -> u32 {
+    let parts = if gait.wave_length == 0 {
+        1
+    } else {
+        gait.wave_length as u32
+    };
+    (gait.pulse_ms as u32).div_ceil(parts)
 }
 
 /// Offset of slot `slot` from the start of its cycle, milliseconds: `⌊slot · period / segments⌋`.

@@ -144,7 +144,7 @@ fn cooldown_and_heat_survive_a_new_session() {
     assert_eq!(bench.request(0, &pulse_at(0, 220, 1000)), Uplink::Ack);
     bench.run_every_ms(1, 220);
     let bounds = bench.fw.thermal_bounds_c(0, Millis(221)).unwrap();
-    assert!(bounds.0 > 100.0, "wire bound {bounds:?}");
+    assert!(bounds.0 > 90.0, "wire bound {bounds:?}");
     assert!(matches!(
         bench.request(221, &hello()),
         Uplink::HelloReply(_)
@@ -160,7 +160,7 @@ fn cooldown_and_heat_survive_a_new_session() {
     let model = ThermalModel::new(&Config::PAPER_COIL).unwrap();
     let wire = model.evolve(model.evolve(model.cold(), 1.0, 220), 0.0, 280);
     let thermal_fits = model.allowed_on_ms(wire, 1.0, 1.0, 200).0;
-    assert!((90..130).contains(&thermal_fits), "{thermal_fits}");
+    assert!((140..195).contains(&thermal_fits), "{thermal_fits}");
     assert_eq!(
         bench.request(500, &pulse_at(0, 200, 1000)),
         refused(

@@ -6,6 +6,7 @@ mod common;
 use common::{Bench, ChannelReplay, refused, replay_schedule};
 use meshworm_firmware::gait::{
     MIN_CLIPPED_PULSE_MS, PAPER_LONG_WAVE, PAPER_SHORT_WAVE, contracts, long_wave, short_wave,
+    slot_pulse_ms,
 };
 use meshworm_firmware::heat::{HEAT_ONE_MS, heat_after, ms_until_budget};
 use meshworm_firmware::thermal::{MARGIN_K, ThermalLimit, ThermalModel};
@@ -14,6 +15,10 @@ use meshworm_protocol::{
     Direction, Duty, ErrorCode, Gait, GaitDone, GaitPhase, LimitKind, Pulse, Request, SafetyTrip,
     TripReason, Uplink,
 };
+
+/// The literal reading of the paper's long wave: a full 200 ms pulse in each of a segment's
+/// two slots (a 400 ms contraction split over two slots), which the thermal bound clips.
+const LONG_WAVE_FULL_PULSES: Gait = long_wave(5, 2500, 400, Duty::FULL, Direction::Forward, None);
 
 /// The 8-channel board with the longest watchdog, so a test may run gaits for 5 s unattended.
 fn board() -> Bench<8> {
@@ -80,7 +85,7 @@ fn pulse_starts(gait: &Gait, start: u32, cycles: u32, segment: u8) -> Vec<u32> {
 }
 
 /// Which channels switched on at each slot start, as a slot × segment 0/1 matrix, and checks
-/// every one switched off exactly `pulse_ms` later — or earlier, clipped by the thermal model
+/// every one switched off exactly one slot's pulse later — or earlier, clipped by the thermal model
 /// or the heat budget, with the matching trip at that tick.
 fn activation_matrix(bench: &Bench<8>, gait: &Gait, start: u32, cycle: u32) -> Vec<Vec<u8>> {
     let segments = u32::from(gait.segments);
@@ -93,7 +98,7 @@ fn activation_matrix(bench: &Bench<8>, gait: &Gait, start: u32, cycle: u32) -> V
                     let edges = bench.edges(segment);
                     let on = edges.contains(&(slot_start, true));
                     if on {
-                        let full = slot_start + u32::from(gait.pulse_ms);
+                        let full = slot_start + slot_pulse_ms(gait);
                         let off = off_after(bench, segment, slot_start);
                         assert!(
                             off == Some(full)
@@ -102,7 +107,7 @@ fn activation_matrix(bench: &Bench<8>, gait: &Gait, start: u32, cycle: u32) -> V
                                     && clip_trip_at(bench, segment, t)),
                             "segment {segment} slot {slot}: off at {off:?}, not {} ms later \
                              nor clipped with a trip ({edges:?})",
-                            gait.pulse_ms
+                            slot_pulse_ms(gait)
                         );
                     }
                     u8::from(on)
@@ -189,38 +194,17 @@ fn fig13_long_wave_activation_pattern_on_the_pins() {
             "cycle {cycle}"
         );
     }
-    // the pattern holds; pulses the thermal model clipped (each segment is pulsed in two
-    // consecutive slots, 300 ms apart) are the only trips, one per clipped pulse — the board's
-    // own provisioning, not a host budget, is what limits the paper's long wave now
-    let trips = bench.trips();
-    assert!(!trips.is_empty());
-    assert!(trips.iter().all(|t| matches!(
-        t.reason,
-        TripReason::WireTemperature | TripReason::MeshTemperature
-    )));
-    for trip in &trips {
-        let segment = usize::from(trip.channel);
-        let edges = bench.edges(segment);
-        let on = edges
-            .iter()
-            .rev()
-            .find(|&&(t, level)| level && t < trip.timestamp_ms)
-            .unwrap()
-            .0;
-        assert_eq!(off_after(&bench, segment, on), Some(trip.timestamp_ms));
-        assert!(trip.timestamp_ms - on < u32::from(PAPER_LONG_WAVE.pulse_ms));
-    }
-    assert_eq!(
-        bench.fw.counters().trips,
-        u32::try_from(trips.len()).unwrap()
-    );
+    // the pattern holds, each contraction's 200 ms split over its two slots: the heat per
+    // segment and cycle of the short wave, within the board's protection (no trip)
+    assert!(bench.trips().is_empty(), "{:?}", bench.trips());
     // and every edge and trip is where the thermal model puts it, segment by segment
     let config = *bench.fw.config();
     let mut expected_trips = Vec::new();
     for segment in 0..5u8 {
         let mut replay = ChannelReplay::cold(&config, config.limits.heat_budget_ms, 0);
         let starts = pulse_starts(&PAPER_LONG_WAVE, 0, 2, segment);
-        let (edges, seg_trips) = replay_schedule(&mut replay, &starts, 1000, 200);
+        let (edges, seg_trips) =
+            replay_schedule(&mut replay, &starts, 1000, slot_pulse_ms(&PAPER_LONG_WAVE));
         let seen: Vec<_> = bench
             .edges(usize::from(segment))
             .into_iter()
@@ -239,7 +223,7 @@ fn long_wave_second_pulse_is_clipped_at_the_exact_tick_the_account_reaches_the_b
     // a host budget of 200 ms: it clips the second pulse before the thermal model would
     bench.set_heat_budget(0, 200);
     assert_eq!(
-        bench.request(0, &Request::StartGait(PAPER_LONG_WAVE)),
+        bench.request(0, &Request::StartGait(LONG_WAVE_FULL_PULSES)),
         Uplink::Ack
     );
     bench.run_deadlines(999);
@@ -280,7 +264,7 @@ fn long_wave_second_pulse_is_clipped_at_the_exact_tick_the_wire_bound_reaches_it
     // the production board, no host budget: the provisioned thermal model clips
     let mut bench = board();
     assert_eq!(
-        bench.request(0, &Request::StartGait(PAPER_LONG_WAVE)),
+        bench.request(0, &Request::StartGait(LONG_WAVE_FULL_PULSES)),
         Uplink::Ack
     );
     bench.run_deadlines(999);
@@ -291,7 +275,7 @@ fn long_wave_second_pulse_is_clipped_at_the_exact_tick_the_wire_bound_reaches_it
     let (clip, limit) = model.allowed_on_ms(at_second, 1.0, 1.0, 200);
     assert_eq!(limit, Some(ThermalLimit::Wire));
     assert!(
-        (110..140).contains(&clip),
+        (160..200).contains(&clip),
         "second pulse clipped to {clip} ms"
     );
     assert_eq!(

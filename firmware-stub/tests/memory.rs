@@ -16,10 +16,11 @@ impl embedded_hal::digital::OutputPin for Pin {
     }
 }
 
-/// 664 bytes measured on a 64-bit host after the thermal model (20-byte channels, the
-/// provisioning in the config): under two thirds of the ATmega88PA's 1 KiB SRAM, less on AVR
-/// (2-byte `usize`). Any growth past it must be a decision, so the bound is the measured size.
-const STATE_BOUND_8_CHANNELS: usize = 664;
+/// 672 bytes measured on a 64-bit host after the thermal model (20-byte channels, the
+/// provisioning in the config, with the mesh node's contact conductance since protocol v3):
+/// under two thirds of the ATmega88PA's 1 KiB SRAM, less on AVR (2-byte `usize`). Any growth
+/// past it must be a decision, so the bound is the measured size.
+const STATE_BOUND_8_CHANNELS: usize = 672;
 
 #[test]
 fn state_fits_its_budget_for_8_channels() {

@@ -558,7 +558,7 @@ fn heat_is_accounted_at_the_level_the_gate_really_applies() {
     // thermal model, which sees full drive (the on-time a full-drive pulse from cold gets) …
     let model = paper_model();
     let full_drive = model.allowed_on_ms(model.cold(), 1.0, 1.0, 1000).0;
-    assert!((270..290).contains(&full_drive), "{full_drive}");
+    assert!((330..380).contains(&full_drive), "{full_drive}");
     assert_eq!(
         digital.request(0, &pulse_at(1, 1000, 250)),
         refused(

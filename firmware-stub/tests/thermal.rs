@@ -103,7 +103,7 @@ fn a_cold_full_drive_pulse_is_admitted_up_to_the_model_on_time_and_no_further() 
     let (allowed, limit) = model.allowed_on_ms(model.cold(), 1.0, 1.0, 2000);
     println!("paper coil, full drive from cold: {allowed} ms");
     assert_eq!(limit, Some(ThermalLimit::Wire));
-    assert!((270..290).contains(&allowed), "{allowed}");
+    assert!((330..380).contains(&allowed), "{allowed}");
     let mut bench = Bench::<8>::session(config);
     // one ms more than the model allows: refused, naming the wire limit and what fits
     assert_eq!(
@@ -201,8 +201,16 @@ fn a_closed_loop_that_never_reaches_its_target_is_cut_at_the_last_admissible_tic
     for permille in [1000u16, 300] {
         let d = f64::from(permille) / 1000.0;
         let (cut, limit) = model.allowed_on_ms(model.cold(), d, d, 2000);
-        println!("paper coil, closed loop at {permille} permille from cold: cut at {cut} ms");
-        assert_eq!(limit, Some(ThermalLimit::Wire), "{permille}");
+        println!(
+            "paper coil, closed loop at {permille} permille from cold: cut at {cut} ms ({limit:?})"
+        );
+        // full drive heats the wire past its limit first; at 30 % the mesh node (warmed for
+        // over a second) reaches its glass transition first
+        let reason = match limit {
+            Some(ThermalLimit::Wire) => TripReason::WireTemperature,
+            Some(ThermalLimit::Mesh) => TripReason::MeshTemperature,
+            None => panic!("a closed loop of 2 s at {permille} permille fits: {cut}"),
+        };
         assert!(cut < 2000);
         let mut bench = Bench::<8>::session(config);
         assert_eq!(
@@ -215,7 +223,7 @@ fn a_closed_loop_that_never_reaches_its_target_is_cut_at_the_last_admissible_tic
             bench.trips(),
             vec![SafetyTrip {
                 channel: 1,
-                reason: TripReason::WireTemperature,
+                reason,
                 timestamp_ms: cut
             }]
         );
@@ -239,11 +247,17 @@ fn a_closed_loop_that_never_reaches_its_target_is_cut_at_the_last_admissible_tic
         );
         // the last admissible tick: at the cut the wire bound plus the PWM ripple is within the
         // limit, one ms later it would not be
-        let ripple = ripple_k(&p, d);
-        let wire_max = wire_max_k(&p);
-        let (wire_c, _) = bench.fw.thermal_bounds_c(1, Millis(cut)).unwrap();
-        assert!(wire_c - 25.0 + ripple <= wire_max, "{wire_c} + {ripple}");
-        assert!(f64::from(model.evolve(model.cold(), d, cut + 1).wire_k) + ripple > wire_max);
+        assert_eq!(model.allowed_on_ms(model.cold(), d, d, cut).1, None);
+        assert_eq!(model.allowed_on_ms(model.cold(), d, d, cut + 1).1, limit);
+        if limit == Some(ThermalLimit::Wire) {
+            let ripple = ripple_k(&p, d);
+            let wire_max = wire_max_k(&p);
+            let (wire_c, _) = bench.fw.thermal_bounds_c(1, Millis(cut)).unwrap();
+            assert!(wire_c - 25.0 + ripple <= wire_max, "{wire_c} + {ripple}");
+            assert!(
+                f64::from(model.evolve(model.cold(), d, cut + 1).wire_k) + ripple > wire_max
+            );
+        }
     }
 }
 
@@ -630,7 +644,10 @@ fn a_power_on_coil_loses_its_latent_credit_as_it_idles() {
 /// never shortens the admitted on-time; and it only ever drops while the mesh bound rises.
 #[test]
 fn on_a_mesh_limited_coil_the_on_time_only_drops_while_the_mesh_bound_rises() {
+    // the lag model (no node feedback): there the wire bound only relaxes while off (with a
+    // node that warms the wire back it may rise again, see the thermal module's unit tests)
     let mut coil = Config::PAPER_COIL;
+    coil.mesh_contact_uw_per_k = 0;
     coil.mesh_time_constant_ms = 1000;
     coil.mesh_limit_dc = 480;
     let config = long_watchdog(Config::ATMEGA88PA.with_provisioning(coil));
@@ -668,7 +685,7 @@ fn on_a_mesh_limited_coil_the_on_time_only_drops_while_the_mesh_bound_rises() {
         "mesh-limited coil after a {on} ms pulse: {drops} one-ms steps where the on-time dropped \
          (by at most {largest} ms) while the mesh bound rose; {relaxing} steps with both relaxing"
     );
-    assert!(relaxing > 5000, "{relaxing}");
+    assert!(relaxing > 3000, "{relaxing}");
     let settled = model.allowed_on_ms(model.settled(), 1.0, 1.0, 2000).0;
     assert!(
         last <= settled && last + 3 >= settled,
@@ -966,6 +983,10 @@ mod property {
                         mesh_time_constant_ms: tau_m,
                         mesh_limit_dc: mesh_floor + mesh_room,
                         pwm_hz: pwm,
+                        // the independent recomputation below is the lag model (no node
+                        // feedback); the feedback is checked against an integration in the
+                        // thermal module's unit tests
+                        mesh_contact_uw_per_k: 0,
                     }
                 },
             )

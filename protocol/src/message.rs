@@ -678,8 +678,8 @@ pub struct Provisioning {
     pub resistance_austenite_mohm: u32,
     /// Heat capacity of one coil's wire, microjoules per kelvin.
     pub heat_capacity_uj_per_k: u32,
-    /// Lowest heat conductance from one coil's wire to the ambient the board counts on,
-    /// microwatts per kelvin.
+    /// Lowest heat conductance from one coil's wire straight to the air the board counts on
+    /// (not counting the path through the mesh node), microwatts per kelvin.
     pub conductance_uw_per_k: u32,
     /// Latent heat of one coil's full martensite → austenite transformation, microjoules.
     pub latent_heat_uj: u32,
@@ -698,6 +698,11 @@ pub struct Provisioning {
     pub mesh_limit_dc: i16,
     /// PWM frequency of the gates, hertz (0 = gates that are only on or off).
     pub pwm_hz: u16,
+    /// Heat conductance from the wire into the mesh node under the coil, microwatts per kelvin
+    /// (0 = the mesh does not warm the wire back: the mesh is a lag of the wire only). With
+    /// the coupling `k` and time constant `τₘ` above it fixes the node: its conductance to the
+    /// air `G_c·(1/k − 1)` and heat capacity `τₘ·G_c/k`.
+    pub mesh_contact_uw_per_k: u32,
 }
 
 /// Which limit a refusal or cut came from.

@@ -43,6 +43,7 @@ pub fn provisioning() -> Provisioning {
         mesh_time_constant_ms: 3000,
         mesh_limit_dc: 700,
         pwm_hz: 1000,
+        mesh_contact_uw_per_k: 6_600,
     }
 }
 

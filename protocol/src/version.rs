@@ -17,7 +17,7 @@ use postcard_schema::schema::{
 use crate::message::{MAX_CHANNELS_PER_TELEMETRY, MAX_SENSORS_PER_FRAME, Request, Uplink};
 
 /// The protocol version. Bump on any incompatible change.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// Hash of the message definitions of this build (see the module docs).
 pub const SCHEMA_HASH: u64 = {

@@ -31,23 +31,25 @@ fn limits_caps() -> Limits {
     }
 }
 
-/// The paper's coil (400 mA, 0.65 m of 100 µm NiTi wire) in still air at 25 °C, on a polyester
-/// mesh; written out here (not taken from `samples`) so that these bytes pin the encoding alone.
+/// The paper's coil (400 mA, 0.65 m of 100 µm NiTi wire) in room air at 25 °C, on a polyester
+/// mesh node; written out here (not taken from `samples`) so that these bytes pin the encoding
+/// alone.
 fn provisioning_paper_coil() -> Provisioning {
     Provisioning {
         drive_current_ma: 400,
-        resistance_martensite_mohm: 81_900,
-        resistance_austenite_mohm: 102_375,
-        heat_capacity_uj_per_k: 27_561,
-        conductance_uw_per_k: 27_567,
-        latent_heat_uj: 796_877,
-        austenite_finish_dc: 780,
+        resistance_martensite_mohm: 65_520,
+        resistance_austenite_mohm: 81_900,
+        heat_capacity_uj_per_k: 27_560,
+        conductance_uw_per_k: 16_319,
+        latent_heat_uj: 796_853,
+        austenite_finish_dc: 905,
         wire_limit_dc: 1500,
         rated_ambient_dc: 250,
-        mesh_coupling_permille: 500,
-        mesh_time_constant_ms: 3000,
+        mesh_coupling_permille: 533,
+        mesh_time_constant_ms: 806,
         mesh_limit_dc: 700,
         pwm_hz: 1000,
+        mesh_contact_uw_per_k: 6_600,
     }
 }
 
@@ -367,7 +369,7 @@ fn uplink_cases() -> Vec<(&'static str, Seq, Uplink, &'static str)> {
             "provisioning",
             16,
             Uplink::Provisioning(provisioning_paper_coil()),
-            "24 10 0c 90 03 ec ff 04 e7 9f 06 a9 d7 01 af d7 01 cd d1 30 98 0c b8 17 f4 03 f4 03 b8 17 f8 0a e8 07 58 b2 00",
+            "25 10 0c 90 03 f0 ff 03 ec ff 04 a8 d7 01 bf 7f b5 d1 30 92 0e b8 17 f4 03 95 04 a6 06 f8 0a e8 07 c8 33 fa 40 00",
         ),
         (
             "provisioning_cold_room_on_off_gates",
@@ -378,7 +380,7 @@ fn uplink_cases() -> Vec<(&'static str, Seq, Uplink, &'static str)> {
                 pwm_hz: 0,
                 ..provisioning_paper_coil()
             }),
-            "1a 11 0c 90 03 ec ff 04 e7 9f 06 a9 d7 01 af d7 01 cd d1 30 98 0c b8 17 8f 03 05 b8 17 f8 0a 03 ee 2b 00",
+            "19 11 0c 90 03 f0 ff 03 ec ff 04 a8 d7 01 bf 7f b5 d1 30 92 0e b8 17 8f 03 05 a6 06 f8 0a 05 c8 33 d7 5a 00",
         ),
         (
             "refused",

@@ -22,7 +22,7 @@ use postcard_schema::Schema;
 /// UPDATE DELIBERATELY: if this test fails, a message type (or a collection capacity) changed.
 /// That is a wire-format change: bump `PROTOCOL_VERSION` if old peers can no longer talk to
 /// new ones, update docs/wire-format.md, then paste the new value here.
-const PINNED_SCHEMA_HASH: u64 = 0xc146_6f9d_2c03_bc9d;
+const PINNED_SCHEMA_HASH: u64 = 0x27b0_e2c8_87f3_45b4;
 
 #[test]
 fn schema_hash_is_pinned() {
@@ -30,7 +30,7 @@ fn schema_hash_is_pinned() {
         SCHEMA_HASH, PINNED_SCHEMA_HASH,
         "SCHEMA_HASH changed to {SCHEMA_HASH:#018x}: see the comment on PINNED_SCHEMA_HASH"
     );
-    assert_eq!(PROTOCOL_VERSION, 2);
+    assert_eq!(PROTOCOL_VERSION, 3);
 }
 
 #[test]

@@ -240,6 +240,7 @@ fn uplinks() -> Vec<(&'static str, usize, Uplink)> {
                 mesh_time_constant_ms: u32::MAX,
                 mesh_limit_dc: i16::MIN,
                 pwm_hz: u16::MAX,
+                mesh_contact_uw_per_k: u32::MAX,
             }),
         ),
         (

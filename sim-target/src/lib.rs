@@ -23,6 +23,7 @@
 
 pub mod board;
 pub mod clock;
+pub mod fitting;
 pub mod host;
 pub mod link;
 pub mod numerics;

@@ -150,10 +150,8 @@ pub fn provisioning(scene: &Scene) -> Result<Option<Provisioning>, FieldError> {
         ));
     }
 
-    let area = std::f64::consts::PI * wire.diameter_m * wire.diameter_m / 4.0;
-    let mass = wire.density_kg_m3 * area * wire.length_m;
-    let r_m = wire.resistance_per_m * wire.length_m;
-    let r_a = r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm;
+    let mass = crate::physics::thermal::wire_mass_kg(wire);
+    let (r_m, r_a) = crate::physics::thermal::coil_resistances(wire);
     let transforms = scene.phase.is_some();
     let too_big = |f: &str| field(f, "too large to provision (a u32 overflow)".to_string());
     let p = Provisioning {
@@ -166,7 +164,7 @@ pub fn provisioning(scene: &Scene) -> Result<Option<Provisioning>, FieldError> {
         heat_capacity_uj_per_k: to_u32(mass * wire.specific_heat_j_kgk, 1e-6, false)
             .ok_or_else(|| too_big("wire.diameter_m"))?,
         conductance_uw_per_k: to_u32(
-            h * std::f64::consts::PI * wire.diameter_m * wire.length_m,
+            crate::physics::thermal::wire_air_conductance(wire, h),
             1e-6,
             false,
         )
@@ -178,8 +176,10 @@ pub fn provisioning(scene: &Scene) -> Result<Option<Provisioning>, FieldError> {
             0
         },
         // without a phase model the wire never holds martensite: no A_f argument is needed
+        // the loaded coil's A_f: the stress shift raises it (see `physics::stress_shift_k`)
         austenite_finish_dc: if transforms {
-            to_dc(wire.af_c, true).ok_or_else(|| too_big("wire.af_c"))?
+            to_dc(wire.af_c + crate::physics::stress_shift_k(scene), true)
+                .ok_or_else(|| too_big("wire.af_c"))?
         } else {
             i16::MIN
         },
@@ -187,19 +187,24 @@ pub fn provisioning(scene: &Scene) -> Result<Option<Provisioning>, FieldError> {
         rated_ambient_dc: to_dc(rated, true)
             .ok_or_else(|| too_big("board.provisioning.rated_ambient_c"))?,
         mesh_coupling_permille: match mesh {
-            Some(m) => u16::try_from(to_u32(m.coupling_fraction, 1e-3, true).unwrap_or(1000))
+            Some(m) => u16::try_from(to_u32(m.coupling_fraction(), 1e-3, true).unwrap_or(1000))
                 .unwrap_or(1000)
                 .min(1000),
             None => 0,
         },
         mesh_time_constant_ms: match mesh {
-            Some(m) => to_u32(m.time_constant_s * 1000.0, 1.0, false)
+            Some(m) => to_u32(m.time_constant_s() * 1000.0, 1.0, false)
                 .ok_or_else(|| too_big("mesh_thermal.time_constant_s"))?
                 .max(1),
             None => 0,
         },
         mesh_limit_dc: to_dc(mesh_limit, false).unwrap_or(i16::MAX),
         pwm_hz: u16::try_from(scene.board.pwm_hz.ceil() as u64).unwrap_or(u16::MAX),
+        mesh_contact_uw_per_k: match mesh {
+            Some(m) => to_u32(m.contact_conductance_w_k, 1e-6, false)
+                .ok_or_else(|| too_big("mesh_thermal.contact_conductance_w_k"))?,
+            None => 0,
+        },
     };
     ThermalModel::new(&p).map_err(|e| explain(e, scene, rated, wire_limit))?;
     Ok(Some(p))
@@ -250,6 +255,7 @@ pub fn unprotected(p: Provisioning) -> Provisioning {
     Provisioning {
         wire_limit_dc: i16::MAX,
         mesh_coupling_permille: 0,
+        mesh_contact_uw_per_k: 0,
         mesh_limit_dc: i16::MAX,
         ..p
     }

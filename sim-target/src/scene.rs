@@ -216,7 +216,9 @@ pub struct WireSpec {
     pub coil_mean_diameter_m: f64,
     /// Length of wire in one coil (m).
     pub length_m: f64,
-    /// Resistance per length in martensite at room temperature (the table value, Ω/m).
+    /// Resistance per length in austenite (Ω/m): the datasheet table value (Dynalloy's
+    /// 126 Ω/m for 100 µm wire is `ρ·4/(πd²)` with ρ ≈ 99 µΩ·cm, the austenite resistivity);
+    /// the martensite resistance follows from the resistivity ratio.
     pub resistance_per_m: f64,
     /// Electrical resistivity of martensite (µΩ·cm); only the ratio to austenite is used.
     pub resistivity_martensite_uohm_cm: f64,
@@ -228,8 +230,16 @@ pub struct WireSpec {
     pub specific_heat_j_kgk: f64,
     /// Latent heat of transformation (J/kg).
     pub latent_heat_j_kg: f64,
-    /// Convection coefficient to the air (W/(m²·K)).
+    /// Heat-transfer coefficient of a straight wire of this diameter to the air
+    /// (W/(m²·K)).
     pub convection_w_m2k: f64,
+    /// Fraction of the wire's surface a coil leaves exposed to the air (turn shielding): the
+    /// coil's loss to the air over a straight wire's, 1 for a straight wire.
+    pub exposed_fraction: f64,
+    /// Clausius–Clapeyron slope of the transformation temperatures against stress (MPa/K);
+    /// `None` = no stress shift. With mechanics, the shift at full austenite is the free
+    /// segment's coil stress over this slope.
+    pub clausius_clapeyron_mpa_k: Option<f64>,
     /// Austenite start (°C).
     pub as_c: f64,
     /// Austenite finish (°C).
@@ -256,6 +266,8 @@ impl Default for WireSpec {
             specific_heat_j_kgk: 837.0,
             latent_heat_j_kg: 24_200.0,
             convection_w_m2k: 135.0,
+            exposed_fraction: 1.0,
+            clausius_clapeyron_mpa_k: None,
             as_c: 68.0,
             af_c: 78.0,
             ms_c: 52.0,
@@ -394,6 +406,9 @@ pub struct GroundSpec {
     pub contact_stiffness_n_m: f64,
     /// Coulomb friction coefficient (isotropic).
     pub friction_coefficient: f64,
+    /// Drag of the leads trailing behind the tail (N): resists the tail moving forward, goes
+    /// slack when it moves back. 0 = an untethered robot.
+    pub tether_drag_n: f64,
 }
 
 impl Default for GroundSpec {
@@ -402,6 +417,7 @@ impl Default for GroundSpec {
             body_weight_n: 0.05,
             contact_stiffness_n_m: 200.0,
             friction_coefficient: 0.3,
+            tether_drag_n: 0.0,
         }
     }
 }
@@ -440,24 +456,40 @@ impl Default for HallSpec {
     }
 }
 
-/// Temperature of the polyester mesh where it touches the coil (diagnostic for the
-/// glass-transition check; it does not feed back into the wire).
+/// The mesh node under a coil: the polyester strands the wire conducts into, a thermal
+/// state of its own that warms the wire back once the wire is the colder of the two, and whose
+/// temperature is checked against the glass transition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MeshThermalSpec {
-    /// Steady-state fraction of the wire's excess temperature reached by the contact line.
-    pub coupling_fraction: f64,
-    /// Time constant of the contact line (s).
-    pub time_constant_s: f64,
+    /// Wire → node conductance `G_c` (W/K).
+    pub contact_conductance_w_k: f64,
+    /// Heat capacity of the node `Cₘ` (J/K).
+    pub heat_capacity_j_k: f64,
+    /// Node → air conductance `G_m` (W/K).
+    pub conductance_to_air_w_k: f64,
     /// Glass-transition temperature of the mesh (°C).
     pub glass_transition_c: f64,
+}
+
+impl MeshThermalSpec {
+    /// Steady fraction of the wire's excess temperature the node reaches, `G_c/(G_c + G_m)`.
+    pub fn coupling_fraction(&self) -> f64 {
+        self.contact_conductance_w_k / (self.contact_conductance_w_k + self.conductance_to_air_w_k)
+    }
+
+    /// The node's own time constant `Cₘ/(G_c + G_m)` (s).
+    pub fn time_constant_s(&self) -> f64 {
+        self.heat_capacity_j_k / (self.contact_conductance_w_k + self.conductance_to_air_w_k)
+    }
 }
 
 impl Default for MeshThermalSpec {
     fn default() -> Self {
         Self {
-            coupling_fraction: 0.5,
-            time_constant_s: 3.0,
+            contact_conductance_w_k: 6.6e-3,
+            heat_capacity_j_k: 10e-3,
+            conductance_to_air_w_k: 5.8e-3,
             glass_transition_c: 70.0,
         }
     }
@@ -819,6 +851,17 @@ impl Scene {
                     return err(f, "must be positive");
                 }
             }
+            if !(w.exposed_fraction.is_finite()
+                && w.exposed_fraction > 0.0
+                && w.exposed_fraction <= 1.0)
+            {
+                return err("wire.exposed_fraction", "must be within (0, 1]");
+            }
+            if let Some(c) = w.clausius_clapeyron_mpa_k
+                && !(c.is_finite() && c > 0.0)
+            {
+                return err("wire.clausius_clapeyron_mpa_k", "must be positive");
+            }
             if !(w.latent_heat_j_kg.is_finite() && w.latent_heat_j_kg >= 0.0) {
                 return err("wire.latent_heat_j_kg", "must be ≥ 0");
             }
@@ -905,6 +948,9 @@ impl Scene {
                     return err(f, "must be positive");
                 }
             }
+            if !(g.tether_drag_n.is_finite() && g.tether_drag_n >= 0.0) {
+                return err("ground.tether_drag_n", "must be ≥ 0");
+            }
         }
         if let Some(h) = &self.hall {
             if let Some(c) = h.constant_counts
@@ -937,11 +983,16 @@ impl Scene {
             }
         }
         if let Some(mt) = &self.mesh_thermal {
-            if !(mt.coupling_fraction.is_finite() && (0.0..=1.0).contains(&mt.coupling_fraction)) {
-                return err("mesh_thermal.coupling_fraction", "must be within 0..=1");
+            if !(mt.contact_conductance_w_k.is_finite() && mt.contact_conductance_w_k >= 0.0) {
+                return err("mesh_thermal.contact_conductance_w_k", "must be ≥ 0");
             }
-            if !(mt.time_constant_s.is_finite() && mt.time_constant_s > 0.0) {
-                return err("mesh_thermal.time_constant_s", "must be positive");
+            for (f, v) in [
+                ("mesh_thermal.heat_capacity_j_k", mt.heat_capacity_j_k),
+                ("mesh_thermal.conductance_to_air_w_k", mt.conductance_to_air_w_k),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return err(f, "must be positive");
+                }
             }
         }
         let n = &self.numerics;

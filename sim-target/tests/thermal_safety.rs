@@ -4,8 +4,9 @@
 //! (resistance per metre ∝ 1/d², heat capacity ∝ d², surface ∝ d), ambient from −40 °C to the
 //! board's rated ambient, a heat-transfer coefficient anywhere within ±50 % of its nominal
 //! value while the board is provisioned for the lowest (−50 %), equilibrium or rate-based phase
-//! kinetics, averaged or switched PWM, a mesh coupling and time constant, an optional supply
-//! compliance — builds the emulated board for it (provisioned from the scene, as a real board
+//! kinetics, averaged or switched PWM, a mesh node (its contact conductance, coupling and time
+//! constant: a node that warms the wire back), an optional supply compliance — builds the
+//! emulated board for it (provisioned from the scene, as a real board
 //! is for its coils) and drives it with a random sequence of requests: pulses, closed loops,
 //! gaits, `SetLimits` within the caps, warm resets (brown-out, MCU watchdog, reset pin) and link
 //! losses long enough for the board's watchdog. It then checks the emulator's ground truth:
@@ -48,6 +49,8 @@ struct Hardware {
     high_temperature_alloy: bool,
     mesh_coupling: f64,
     mesh_tau_s: f64,
+    /// Wire → mesh node conductance as a fraction of the wire's nominal conductance to the air.
+    mesh_contact: f64,
     compliance_v: Option<f64>,
 }
 
@@ -73,6 +76,11 @@ impl Hardware {
         let compliance = self
             .compliance_v
             .map_or(String::new(), |v| format!("compliance_v = {v}\n"));
+        // the node from its contact G_c, coupling k = G_c/(G_c + G_m) and time constant
+        // τₘ = Cₘ/(G_c + G_m)
+        let contact = self.mesh_contact * NOMINAL_H * std::f64::consts::PI * d * 0.65;
+        let to_air = contact * (1.0 / self.mesh_coupling - 1.0);
+        let capacity = self.mesh_tau_s * contact / self.mesh_coupling;
         format!(
             r#"name = "random-hardware"
 description = "property test"
@@ -109,8 +117,9 @@ max_temperature_c = 150.0
 shape = "{shape}"
 {kinetics}
 [mesh_thermal]
-coupling_fraction = {k}
-time_constant_s = {tau}
+contact_conductance_w_k = {contact}
+heat_capacity_j_k = {capacity}
+conductance_to_air_w_k = {to_air}
 glass_transition_c = 70.0
 
 [hall]
@@ -132,8 +141,6 @@ max_step_s = 0.05
             coil = 3.0 * d,
             h = self.h_factor * NOMINAL_H,
             shape = if self.sigmoid { "sigmoid" } else { "cosine" },
-            k = self.mesh_coupling,
-            tau = self.mesh_tau_s,
         )
     }
 }
@@ -160,14 +167,24 @@ fn hardware() -> impl Strategy<Value = Hardware> {
             prop_oneof![3 => Just(false), 1 => Just(true)],
             prop_oneof![4 => Just(false), 1 => Just(true)],
             0.2f64..0.8,
-            1.0f64..6.0,
+            0.3f64..6.0,
             prop_oneof![2 => Just(None), 1 => (5.0f64..48.0).prop_map(Some)],
+            0.05f64..2.0,
         ),
     )
         .prop_map(
             |(
                 (channels, current_a, diameter_um, h_factor, rated_ambient_c, ambient_at),
-                (rate_kinetics, sigmoid, switched_pwm, ht, mesh_coupling, mesh_tau_s, compliance_v),
+                (
+                    rate_kinetics,
+                    sigmoid,
+                    switched_pwm,
+                    ht,
+                    mesh_coupling,
+                    mesh_tau_s,
+                    compliance_v,
+                    mesh_contact,
+                ),
             )| Hardware {
                 channels,
                 current_a,
@@ -181,6 +198,7 @@ fn hardware() -> impl Strategy<Value = Hardware> {
                 high_temperature_alloy: ht,
                 mesh_coupling,
                 mesh_tau_s,
+                mesh_contact,
                 compliance_v,
             },
         )

@@ -446,6 +446,7 @@ pub fn provisioning() -> impl Strategy<Value = Provisioning> {
             u32_edge(),
             i16_edge(),
             u16_edge(),
+            u32_edge(),
         ),
     )
         .prop_map(
@@ -466,6 +467,7 @@ pub fn provisioning() -> impl Strategy<Value = Provisioning> {
                     mesh_time_constant_ms,
                     mesh_limit_dc,
                     pwm_hz,
+                    mesh_contact_uw_per_k,
                 ),
             )| Provisioning {
                 drive_current_ma,
@@ -481,6 +483,7 @@ pub fn provisioning() -> impl Strategy<Value = Provisioning> {
                 mesh_time_constant_ms,
                 mesh_limit_dc,
                 pwm_hz,
+                mesh_contact_uw_per_k,
             },
         )
 }

@@ -1,18 +1,31 @@
-//! Ground contact: normal load shared by the expanded segments, Coulomb friction and slip.
+//! Ground contact: normal loads from the body's weight and shape, Coulomb friction with a
+//! finite μ, the drag of the trailing leads, and slip.
 //!
 //! **Normal load.** The body rests on its widest segments: segment `i` presses on the ground
-//! with `Nᵢ = k_c·max(0, rᵢ − h)`, where the common axis height `h` is set by
-//! `Σ Nᵢ = W` (the robot's weight). A contracted segment lifts off; segments of nearly equal
-//! radius share the load.
+//! along its length with `Nᵢ = k_c·(lᵢ/l₀)·max(0, rᵢ − h)`, where the common axis height `h`
+//! is set by `Σ Nᵢ = W` (the robot's weight). `k_c` is the body's compliance against standing
+//! on segments of unequal radius (a narrower segment hangs between its neighbours and sags
+//! onto the ground by its own weight over the tube's bending stiffness), per rest length `l₀`
+//! of contact. A contracted segment lifts off; segments of nearly equal radius share the load,
+//! the longer ones more.
 //!
-//! **Quasi-static friction.** At mm/s, inertia is negligible, so the friction forces on the
-//! segments balance at every instant: `Σ fᵢ = 0` with `fᵢ ∈ −μ·Nᵢ·Sign(vᵢ)`. That is the
-//! stationarity condition of the frictional dissipation `Σ μ·Nᵢ·|vᵢ|`, and with
-//! `vᵢ = v + ċᵢ` (`ċᵢ`: segment centre velocity relative to the head from the length changes)
-//! the body velocity `v` is a weighted median of `−ċᵢ` with weights `Nᵢ`. Per step the same is
-//! done with displacements. Anchors that do not sit at the median slip. μ cancels out of the
-//! translation (it scales all weights); it is kept for the friction-force truth.
-//! Ties (the cumulative weight hitting exactly half) take the midpoint of the tied interval.
+//! **Quasi-static friction.** At mm/s, inertia is negligible, so the horizontal forces on the
+//! body balance at every instant: `Σ fᵢ + f_t = 0` with Coulomb friction
+//! `fᵢ ∈ −μ·Nᵢ·Sign(vᵢ)` at every segment and the leads' drag `f_t ∈ −F_t·H(v_t)` at the tail
+//! (`H` the one-sided sign: the leads resist being dragged forward and go slack when pushed
+//! back). That is the stationarity condition of the dissipation
+//! `Σ μ·Nᵢ·|vᵢ| + F_t·max(0, v_t)`; with `vᵢ = v + ċᵢ` (`ċᵢ` the segment centre's velocity
+//! relative to the head from the length changes) and `v_t = v` (the tendons keep the tail a
+//! fixed length behind the head), the body velocity `v` minimises a convex piecewise-linear
+//! function: a weighted median of `−ċᵢ` with weights `μ·Nᵢ`, shifted by the drag. Per step the
+//! same is done with displacements. Anchors that do not sit at the minimiser slip.
+//!
+//! **Friction can run out**: the anchors hold the body against the leads only while the load
+//! they carry, times μ, exceeds the drag. With μ·W ≤ F_t nothing moves forward (the leads
+//! win), and segments that carry too little load slip back whenever the wave pushes them. Without
+//! leads (`F_t = 0`) μ scales every weight and cancels out of the translation, as for any
+//! quasi-static Coulomb contact. Ties (the slope of the dissipation exactly 0 over an
+//! interval) take the interval's midpoint.
 
 /// Bisection depth of an anchor change inside one step (2⁻¹² of the step).
 const MAX_EVENT_DEPTH: u32 = 12;
@@ -24,6 +37,8 @@ pub struct Ground {
     contact_k: f64,
     /// Friction coefficient.
     pub friction_coefficient: f64,
+    /// Drag of the trailing leads (N).
+    pub tether_drag_n: f64,
     /// Head position (m).
     pub head_position_m: f64,
     /// Normal loads (N).
@@ -33,6 +48,13 @@ pub struct Ground {
     centres: Vec<f64>,
     order: Vec<usize>,
     mid_radii: Vec<f64>,
+    mid_lengths: Vec<f64>,
+    /// Lengths at the end of the last step (the next step's start).
+    lengths_now: Vec<f64>,
+    /// Lengths at the end of the step being taken.
+    lengths_end: Vec<f64>,
+    /// Rest length of a segment (the contact length `k_c` is given per).
+    rest_length_m: f64,
     deltas: Vec<f64>,
     /// Radii the current `loads` were shared for (reused as the next step's start).
     load_radii: Vec<f64>,
@@ -42,17 +64,31 @@ pub struct Ground {
 
 impl Ground {
     /// New contact state for `n` segments with the given lengths.
-    pub fn new(n: usize, weight_n: f64, contact_k: f64, mu: f64, lengths: &[f64]) -> Ground {
+    pub fn new(
+        n: usize,
+        (weight_n, contact_k): (f64, f64),
+        (mu, tether_drag_n): (f64, f64),
+        lengths: &[f64],
+    ) -> Ground {
         let mut g = Ground {
             weight_n,
             contact_k,
             friction_coefficient: mu,
+            tether_drag_n,
             head_position_m: 0.0,
             loads: vec![0.0; n],
             slip_m: vec![0.0; n],
             centres: vec![0.0; n],
             order: (0..n).collect(),
             mid_radii: vec![0.0; n],
+            mid_lengths: vec![0.0; n],
+            lengths_now: lengths.to_vec(),
+            lengths_end: lengths.to_vec(),
+            rest_length_m: if lengths.is_empty() {
+                1.0
+            } else {
+                lengths.iter().sum::<f64>() / lengths.len() as f64
+            },
             deltas: vec![0.0; n],
             load_radii: vec![f64::NAN; n],
             end_loads: vec![0.0; n],
@@ -62,22 +98,26 @@ impl Ground {
         g
     }
 
-    /// Shares the weight among the segments of radii `radii` (fills `loads`).
-    pub fn share_load(&mut self, radii: &[f64]) {
-        let n = radii.len().min(self.loads.len());
+    /// Shares the weight among the segments of radii `radii` and lengths `lengths` (fills
+    /// `loads`).
+    pub fn share_load(&mut self, radii: &[f64], lengths: &[f64]) {
+        let n = radii.len().min(self.loads.len()).min(lengths.len());
         self.order.clear();
         self.order.extend(0..n);
         self.order
             .sort_unstable_by(|&a, &b| radii[b].total_cmp(&radii[a]));
         let w_over_k = self.weight_n / self.contact_k;
-        let mut sum = 0.0;
+        let weight = |i: usize| lengths[i] / self.rest_length_m;
+        let (mut sum, mut sum_w) = (0.0, 0.0);
         let mut h = radii
             .get(self.order.first().copied().unwrap_or(0))
             .copied()
             .unwrap_or(0.0);
         for m in 0..n {
-            sum += radii[self.order[m]];
-            let cand = (sum - w_over_k) / (m + 1) as f64;
+            let i = self.order[m];
+            sum += weight(i) * radii[i];
+            sum_w += weight(i);
+            let cand = (sum - w_over_k) / sum_w;
             let next = if m + 1 < n {
                 radii[self.order[m + 1]]
             } else {
@@ -89,7 +129,7 @@ impl Ground {
             }
         }
         for (i, load) in self.loads.iter_mut().enumerate().take(n) {
-            *load = self.contact_k * (radii[i] - h).max(0.0);
+            *load = self.contact_k * (lengths[i] / self.rest_length_m) * (radii[i] - h).max(0.0);
         }
         for (lr, &r) in self.load_radii.iter_mut().zip(radii) {
             *lr = r;
@@ -112,7 +152,9 @@ impl Ground {
             .len()
             .min(self.centres.len())
             .min(radii_before.len())
-            .min(radii_after.len());
+            .min(radii_after.len())
+            .min(self.lengths_end.len());
+        self.lengths_end[..n].copy_from_slice(&lengths[..n]);
         // −Δcᵢ: each segment's displacement relative to the head over the step.
         let mut acc = 0.0;
         for i in 0..n {
@@ -167,50 +209,86 @@ impl Ground {
             }
         }
         self.head_position_m += dx;
+        let m = n.min(self.lengths_now.len());
+        self.lengths_now[..m].copy_from_slice(&lengths[..m]);
         dx
     }
 
     /// Weighted median of −Δcᵢ with the loads at fraction `s` of the step (radii linear).
     fn median_at(&mut self, s: f64, before: &[f64], after: &[f64], n: usize) -> f64 {
         for i in 0..n {
-            self.mid_radii[i] = if s >= 1.0 {
-                after[i]
+            let l_end = self.lengths_end[i];
+            let l0 = self.lengths_now[i];
+            (self.mid_radii[i], self.mid_lengths[i]) = if s >= 1.0 {
+                (after[i], l_end)
             } else {
-                before[i] + s * (after[i] - before[i])
+                (
+                    before[i] + s * (after[i] - before[i]),
+                    l0 + s * (l_end - l0),
+                )
             };
         }
-        let mid = std::mem::take(&mut self.mid_radii);
-        self.share_load(&mid[..n]);
-        self.mid_radii = mid;
+        let (radii, lengths) = (
+            std::mem::take(&mut self.mid_radii),
+            std::mem::take(&mut self.mid_lengths),
+        );
+        self.share_load(&radii[..n], &lengths[..n]);
+        (self.mid_radii, self.mid_lengths) = (radii, lengths);
         self.median_of_loads(n)
     }
 
-    /// Weighted median of −Δcᵢ with the current `loads` (values pre-sorted in `by_delta`;
-    /// the same rule as [`weighted_median`]).
+    /// The displacement that balances the friction of the current `loads` and the leads' drag
+    /// (the minimiser of `Σ μ·Nᵢ·|v − dᵢ| + F_t·max(0, v)` with `dᵢ = −Δcᵢ`, values pre-sorted
+    /// in `by_delta`; the same rule as [`weighted_median`] without leads).
     fn median_of_loads(&mut self, n: usize) -> f64 {
-        let total_w: f64 = self.loads.iter().take(n).sum();
-        if n == 0 || total_w <= 0.0 {
+        let mu = self.friction_coefficient;
+        let drag = self.tether_drag_n;
+        let total_w: f64 = mu * self.loads.iter().take(n).sum::<f64>();
+        if n == 0 || total_w + drag <= 0.0 {
             return 0.0;
         }
-        let half = 0.5 * total_w;
-        let mut cum = 0.0;
+        let tol = 1e-12 * (total_w + drag);
         let order = &self.by_delta;
-        for (k, &i) in order.iter().enumerate() {
-            let (v, w) = (self.deltas[i], self.loads[i]);
-            cum += w;
-            if cum > half * (1.0 + 1e-12) {
-                return v;
+        let (loads, deltas) = (&self.loads, &self.deltas);
+        // Walk the breakpoints (the dᵢ and the leads' 0) in order; the slope right of a point
+        // p is Σ_{dᵢ ≤ p} wᵢ − Σ_{dᵢ > p} wᵢ + F_t·[p ≥ 0].
+        let mut slope = -total_w;
+        let mut drag_pending = drag > 0.0;
+        let mut k = 0usize;
+        loop {
+            let p = match (order.get(k).map(|&i| deltas[i]), drag_pending) {
+                (Some(d), true) => d.min(0.0),
+                (Some(d), false) => d,
+                (None, true) => 0.0,
+                (None, false) => break,
+            };
+            while let Some(&i) = order.get(k) {
+                if deltas[i] != p {
+                    break;
+                }
+                slope += 2.0 * mu * loads[i];
+                k += 1;
             }
-            if cum >= half * (1.0 - 1e-12) {
-                let next = order[k + 1..]
+            if drag_pending && p == 0.0 {
+                slope += drag;
+                drag_pending = false;
+            }
+            if slope > tol {
+                return p;
+            }
+            if slope >= -tol {
+                // flat up to the next breakpoint with weight: take the midpoint
+                let mut next = order[k..]
                     .iter()
-                    .find(|&&j| self.loads[j] > 0.0)
-                    .map(|&j| self.deltas[j])
-                    .unwrap_or(v);
-                return 0.5 * (v + next);
+                    .find(|&&j| loads[j] > 0.0)
+                    .map(|&j| deltas[j]);
+                if drag_pending {
+                    next = Some(next.map_or(0.0, |d| d.min(0.0)));
+                }
+                return 0.5 * (p + next.unwrap_or(p));
             }
         }
-        order.last().map(|&i| self.deltas[i]).unwrap_or(0.0)
+        order.last().map(|&i| deltas[i]).unwrap_or(0.0)
     }
 
     /// Segment centre positions (absolute, m).

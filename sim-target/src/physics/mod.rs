@@ -326,9 +326,9 @@ impl std::fmt::Display for Damage {
 pub struct EnergyBalance {
     /// ∫ I²R dt.
     pub input_j: f64,
-    /// m·c·(T − T₀).
+    /// m·c·(T − T₀) of the wires plus Cₘ·(Tₘ − Tₘ₀) of the mesh nodes.
     pub stored_j: f64,
-    /// ∫ h·A·(T − T_amb) dt.
+    /// Heat given to the air: ∫ G_a·(T − Tₐ) + G_m·(Tₘ − Tₐ) dt.
     pub convected_j: f64,
     /// m·L·(ξ₀ − ξ): heat absorbed by the transformation.
     pub latent_j: f64,
@@ -339,6 +339,37 @@ impl EnergyBalance {
     pub fn residual_j(&self) -> f64 {
         self.input_j - self.stored_j - self.convected_j - self.latent_j
     }
+}
+
+/// The stress shift `S` (K) of the transformation temperatures at full austenite: the shear
+/// stress `τ = 8·F·D·K_w/(π·d³)` of the coil when it holds a free segment fully austenitic
+/// (`F` from the segment's equilibrium, `K_w` the Wahl factor), as an equivalent normal stress
+/// `√3·τ`, over the Clausius–Clapeyron slope `wire.clausius_clapeyron_mpa_k`. 0 without a
+/// slope, a phase model or the mechanics that give the load.
+///
+/// ```
+/// use meshworm_sim::{physics::stress_shift_k, scene::Scene};
+/// let s = stress_shift_k(&Scene::builtin("paper")?);
+/// assert!(s > 5.0 && s < 25.0, "{s}");
+/// # Ok::<(), meshworm_sim::scene::SceneError>(())
+/// ```
+pub fn stress_shift_k(scene: &Scene) -> f64 {
+    let (Some(w), Some(c), Some(m), Some(_)) = (&scene.wire, &scene.coil, &scene.mesh, &scene.phase)
+    else {
+        return 0.0;
+    };
+    let Some(slope_mpa_k) = w.clausius_clapeyron_mpa_k else {
+        return 0.0;
+    };
+    let model = SegmentModel::new(m, c, w);
+    let r = model.free_radius(0.0);
+    let (tension, _) = model.coil_tension(r, 0.0);
+    let (d, dm) = (w.diameter_m, w.coil_mean_diameter_m);
+    let index = dm / d;
+    let wahl = (4.0 * index - 1.0) / (4.0 * index - 4.0) + 0.615 / index;
+    let tau = 8.0 * tension * dm * wahl / (std::f64::consts::PI * d * d * d);
+    let shift = 3f64.sqrt() * tau / (slope_mpa_k * 1e6);
+    if shift.is_finite() { shift.max(0.0) } else { 0.0 }
 }
 
 /// The simulated robot.
@@ -381,6 +412,7 @@ impl World {
                 scene.phase.as_ref(),
                 scene.mesh_thermal.as_ref(),
                 ambient,
+                stress_shift_k(scene),
             )),
             _ => None,
         };
@@ -416,12 +448,11 @@ impl World {
             (Some(g), Some(m)) => {
                 let mut ground = Ground::new(
                     n,
-                    g.body_weight_n,
-                    g.contact_stiffness_n_m,
-                    g.friction_coefficient,
+                    (g.body_weight_n, g.contact_stiffness_n_m),
+                    (g.friction_coefficient, g.tether_drag_n),
                     &m.lengths,
                 );
-                ground.share_load(&m.radii);
+                ground.share_load(&m.radii, &m.lengths);
                 Some(ground)
             }
             _ => None,
@@ -750,9 +781,11 @@ impl World {
             latent_j: 0.0,
         };
         if let Some(w) = self.wire.as_ref() {
+            let node = w.mesh.map_or(0.0, |m| m.heat_capacity_j_k);
             for c in &self.coils {
                 b.input_j += c.energy_in_j;
-                b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c);
+                b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c)
+                    + node * (c.mesh_temperature_c - c.initial_mesh_temperature_c);
                 b.convected_j += c.energy_convected_j;
                 b.latent_j += w.latent_j * (c.initial_xi - c.xi);
             }

@@ -39,12 +39,13 @@ impl GaitSchedule {
         }
     }
 
-    /// Long wave (N_w = 1, l_w = 2).
+    /// Long wave (N_w = 1, l_w = 2), the contraction's `pulse_s` split over its two slots as
+    /// the firmware does (`meshworm_firmware::gait::slot_pulse_ms`).
     pub fn long_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
         GaitSchedule {
             segments,
             period_s,
-            pulse_s,
+            pulse_s: pulse_s / 2.0,
             waves: 1,
             wave_length: 2,
             duty: 1.0,
