@@ -35,6 +35,7 @@ use std::time::{Duration, Instant};
 use serialport::{SerialPort, TTYPort};
 
 use crate::board::{Sim, SimError};
+use crate::camera::{CameraFrame, CameraSpec};
 use crate::link::{SharedSim, lock_sim, shared};
 use crate::scene::Scene;
 
@@ -131,7 +132,16 @@ pub enum ServeError {
     /// The board could not be built or advanced.
     #[error("board: {0}")]
     Sim(#[from] SimError),
+    /// The camera's numbers do not make a camera (see [`CameraSpec::is_valid`]).
+    #[error("camera: fps and pixel size must be > 0 and the noise ≥ 0, got {0:?}")]
+    BadCamera(CameraSpec),
+    /// The camera track could not be written.
+    #[error("camera track: {0}")]
+    Camera(std::io::Error),
 }
+
+/// Where the served board's camera frames go (e.g. a [`crate::camera::TrackWriter`]).
+pub type CameraSink = Box<dyn FnMut(&CameraFrame) -> std::io::Result<()> + Send>;
 
 /// What a server run did.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -159,6 +169,7 @@ pub struct PtyServer {
     path: String,
     sim: SharedSim,
     options: ServeOptions,
+    camera: Option<CameraSink>,
 }
 
 impl std::fmt::Debug for PtyServer {
@@ -196,7 +207,32 @@ impl PtyServer {
             path,
             sim,
             options: options.clone(),
+            camera: None,
         })
+    }
+
+    /// Films the served board with an emulated camera ([`crate::camera`]); every frame goes to
+    /// `sink` while serving (ground truth through the emulator's API, never over the PTY).
+    ///
+    /// # Errors
+    /// [`ServeError::BadCamera`] for a spec that is not a camera.
+    pub fn attach_camera(&mut self, spec: CameraSpec, sink: CameraSink) -> Result<(), ServeError> {
+        if !spec.is_valid() {
+            return Err(ServeError::BadCamera(spec));
+        }
+        lock_sim(&self.sim).attach_camera(spec);
+        self.camera = Some(sink);
+        Ok(())
+    }
+
+    fn film(&mut self) -> Result<(), ServeError> {
+        if let Some(sink) = self.camera.as_mut() {
+            let frames = lock_sim(&self.sim).take_camera_frames();
+            for frame in &frames {
+                sink(frame).map_err(ServeError::Camera)?;
+            }
+        }
+        Ok(())
     }
 
     /// The slave path a host opens (e.g. `/dev/pts/3`).
@@ -216,6 +252,7 @@ impl PtyServer {
     pub fn run(&mut self, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
         let mut summary = ServeSummary::default();
         let mut buf = [0u8; 1024];
+        let mut host = [0u8; 1024];
         let wall_start = Instant::now();
         let virtual_start = lock_sim(&self.sim).now();
         let end = self
@@ -223,11 +260,13 @@ impl PtyServer {
             .duration
             .map(|d| virtual_start.saturating_add(d));
         while !stop.load(Ordering::Relaxed) {
-            // host → board
-            match self.master.read(&mut buf) {
+            // host → board (written once the board has caught up with the wall clock, so the
+            // bytes arrive at the virtual instant they were read)
+            let mut incoming = 0;
+            match self.master.read(&mut host) {
                 Ok(n) if n > 0 => {
                     summary.bytes_in += n as u64;
-                    lock_sim(&self.sim).write_uart(&buf[..n]);
+                    incoming = n;
                 }
                 Ok(_) => {}
                 Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::Interrupted => {
@@ -252,6 +291,11 @@ impl PtyServer {
             if !lag.is_zero() {
                 sim.advance(lag.min(MAX_STEP))?;
             }
+            if incoming > 0 {
+                sim.write_uart(&host[..incoming]);
+                // a complete frame is handled (and an unpaced reply sent) at this instant
+                sim.advance(Duration::from_nanos(1))?;
+            }
             // behind the pace: look at the PTY without waiting next time
             let behind = lag > MAX_STEP;
             // board → host
@@ -266,6 +310,7 @@ impl PtyServer {
                 summary.bytes_out += written as u64;
                 summary.bytes_dropped += (n - written) as u64;
             }
+            self.film()?;
             if reached_end {
                 break;
             }
@@ -281,6 +326,7 @@ impl PtyServer {
             };
             self.master.set_timeout(wait)?;
         }
+        self.film()?;
         summary.damage = lock_sim(&self.sim).truth().damage;
         Ok(summary)
     }

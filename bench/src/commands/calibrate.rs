@@ -17,7 +17,7 @@ use super::gait::{duty_from_fraction, finite};
 use super::pulse::{full_scale_a, heat_limited_ms, heat_tau_ms};
 use crate::cli::CalibrateArgs;
 use crate::output::table::num;
-use crate::output::{Chart, Csv, Output, Series, Table};
+use crate::output::{Csv, Output, Table};
 use crate::target::Target;
 use meshworm_protocol::Limits;
 
@@ -83,13 +83,19 @@ impl CalibrationOutcome {
 
     /// A sentence on the drive.
     pub fn drive_note(&self) -> String {
+        let why = if self.heat_budget_ms < u16::MAX {
+            format!(
+                ": at full duty a {:.0} ms pulse is past the board's I²t budget of {} ms \
+                 and would overheat the wire in free air",
+                self.tau_opt_ms, self.heat_budget_ms
+            )
+        } else {
+            String::new()
+        };
         format!(
-            "{} ({}: at full duty a {:.0} ms pulse is past the board's I²t budget of {} ms \
-             and would overheat the wire in free air), t_max = {:.0} ms, {} iterations{}.",
+            "{} ({}{why}), t_max = {:.0} ms, {} iterations{}.",
             self.drive_text(),
             self.drive_source,
-            self.tau_opt_ms,
-            self.heat_budget_ms,
             self.t_max_ms,
             self.iterations.len(),
             if self.converged {
@@ -112,10 +118,12 @@ pub fn run_calibration(
         (Some(d), _) => d,
         (None, Some(c)) => c.duty,
         (None, None) if target.is_sim() => {
-            bail!("the scene has no [calibration] drive: give --duty")
+            crate::bail_usage!("the scene has no [calibration] drive: give --duty")
         }
         (None, None) => {
-            bail!("calibrate on a board needs --duty (the drive level of the trial pulses)")
+            crate::bail_usage!(
+                "calibrate on a board needs --duty (the drive level of the trial pulses)"
+            )
         }
     };
     let t_max_ms = plan
@@ -138,14 +146,7 @@ pub fn run_calibration(
         spec.adc_reference_v = hall.adc_reference_v;
     }
     let info = target.info();
-    if plan.channel >= info.channels || plan.channel >= info.adc_channels {
-        bail!(
-            "--channel {}: the board has channels 0..{} with hall sensors 0..{}",
-            plan.channel,
-            info.channels,
-            info.adc_channels
-        );
-    }
+    super::pulse::check_channel(plan.channel, info.channels, info.adc_channels)?;
     // Keep the descent inside the pulses the board accepts at this duty: lower its max on-time
     // to what the I²t budget allows (limits can always be lowered), and start well inside.
     let limits = target
@@ -218,28 +219,7 @@ pub fn write(outcome: &CalibrationOutcome, out: &Output) -> Result<()> {
         csv.push(&[r.k as f64, r.tau_ms, r.delta, r.f_obj]);
     }
     out.csv("fig19_calibration", &csv)?;
-    let f: Vec<(f64, f64)> = outcome
-        .iterations
-        .iter()
-        .map(|r| (r.k as f64, r.f_obj))
-        .collect();
-    let tau: Vec<(f64, f64)> = outcome
-        .iterations
-        .iter()
-        .map(|r| (r.k as f64, r.tau_ms))
-        .collect();
-    out.plot(
-        "fig19_f_obj",
-        &[
-            Chart::new(
-                "f_obj = (1 − t/t_max)·δ over the iterations (Fig. 19)",
-                "iteration",
-                "f_obj",
-            )
-            .with(Series::marked("f_obj", f)),
-            Chart::new("Pulse interval τ", "iteration", "τ (ms)").with(Series::marked("τ", tau)),
-        ],
-    )
+    out.figure("fig19_f_obj", &crate::output::figures::fig19(outcome))
 }
 
 /// Runs `calibrate`.

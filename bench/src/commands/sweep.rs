@@ -9,7 +9,7 @@
 //! runs do not heat each other; on a board they run one after the other, each recording long
 //! enough for the coil to recover.
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use meshworm_protocol::{Duty, Limits};
 use serde_json::{Value, json};
 
@@ -20,32 +20,13 @@ use super::pulse::{
 };
 use crate::cli::{GlobalArgs, SweepArgs};
 use crate::output::table::num;
-use crate::output::{Chart, Csv, Output, Series, Table};
+use crate::output::{Csv, Output, Table};
 use crate::stats;
-use crate::target::{Target, load_scene};
+use crate::target::{Target, check_samples, load_scene};
+use crate::{bail_usage, usage::usage};
 
 /// Pulse widths tried when none are given (ms); each level keeps those its interlocks allow.
 const DEFAULT_WIDTHS_MS: [u16; 7] = [100, 200, 300, 500, 1000, 1500, 2000];
-
-/// A colour per drive level (blues, reds, greens …), lighter for shorter pulses.
-fn shade(level: usize, index: usize, count: usize) -> (u8, u8, u8) {
-    const BASES: [(f64, f64, f64); 4] = [
-        (31.0, 90.0, 180.0),
-        (214.0, 39.0, 40.0),
-        (44.0, 140.0, 44.0),
-        (148.0, 103.0, 189.0),
-    ];
-    let (r, g, b) = BASES[level % BASES.len()];
-    // from 55 % towards white (short pulses) to the full colour (the longest)
-    let k = if count > 1 {
-        index as f64 / (count - 1) as f64
-    } else {
-        1.0
-    };
-    let mix = 0.45 * (1.0 - k);
-    let f = |c: f64| (c + (255.0 - c) * mix).round().clamp(0.0, 255.0) as u8;
-    (f(r), f(g), f(b))
-}
 
 /// A planned point: drive level (mA), its duty, pulse width (ms).
 type Planned = (f64, Duty, u16);
@@ -65,7 +46,7 @@ pub struct SweepPoint {
 
 impl SweepPoint {
     /// The response curve: contraction in mm (truth) or hall δ on a board.
-    fn response(&self) -> Vec<(f64, f64)> {
+    pub fn response(&self) -> Vec<(f64, f64)> {
         match &self.run {
             Ok(run) if run.truth.is_some() => run.contraction_mm(),
             Ok(run) => run.hall_deflection(),
@@ -181,22 +162,26 @@ pub fn allowed_widths(
 /// Runs the sweep described by `args` with the global options (`--sim` default: segment-bench).
 pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<SweepResult> {
     if args.currents_ma.is_empty() {
-        bail!("--currents-ma needs at least one level");
+        bail_usage!("--currents-ma needs at least one level");
     }
     if !(args.target_fraction > 0.0 && args.target_fraction <= 1.0) {
-        bail!(
+        bail_usage!(
             "--target-fraction must be in (0, 1], got {}",
             args.target_fraction
         );
     }
+    check_samples(args.record_ms, 10, "--record-ms", "the 10 ms sampling")?;
     // One target to learn the limits and the supply (and, on a board, to run everything on).
     let probe = Target::open(global, "segment-bench")?;
-    let full = full_scale_a(&probe, args.full_scale_ma)
-        .context("sweep needs the coil current at full duty: --full-scale-ma on a board")?;
+    let info = probe.info();
+    super::pulse::check_channel(args.channel, info.channels, info.adc_channels)?;
+    let full = full_scale_a(&probe, args.full_scale_ma).ok_or_else(|| {
+        usage("sweep needs the coil current at full duty: --full-scale-ma on a board")
+    })?;
     let limits = probe.board.limits();
     let mut plan = Vec::new();
     for &ma in &args.currents_ma {
-        let duty = duty_for_current(ma / 1000.0, full)?;
+        let duty = duty_for_current(ma / 1000.0, full).map_err(|e| usage(e.to_string()))?;
         let widths = if args.pulses_ms.is_empty() {
             // fresh emulated boards start cold; a board keeps a little heat between runs
             let margin = if probe.is_sim() { 0.02 } else { 0.1 };
@@ -211,7 +196,7 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
             args.pulses_ms.clone()
         };
         if widths.is_empty() {
-            bail!("no pulse width is allowed at {ma} mA by the board's limits");
+            bail_usage!("no pulse width is allowed at {ma} mA by the board's limits");
         }
         plan.extend(widths.into_iter().map(|w| (ma, duty, w)));
     }
@@ -225,7 +210,7 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
     let bar = out.progress(plan.len() as u64, "sweep");
     let points: Vec<SweepPoint> = if let Some(side) = &probe.sim {
         // Fresh emulated board per point, two at a time (the machine's cores).
-        let scene = side.scene.clone();
+        let scene = side.loaded.clone();
         let seed = global.seed;
         drop(probe);
         let mut results: Vec<Option<SweepPoint>> = vec![None; plan.len()];
@@ -310,8 +295,8 @@ pub fn run_sweep(global: &GlobalArgs, args: &SweepArgs, out: &Output) -> Result<
         "board".to_string()
     } else {
         format!(
-            "emulator, scene `{}`, seed {}",
-            load_scene(global.sim.as_deref(), "segment-bench")?.name,
+            "emulator, {}, seed {}",
+            load_scene(global.sim.as_deref(), "segment-bench")?.description(),
             global.seed
         )
     };
@@ -416,34 +401,7 @@ pub fn write(result: &SweepResult, out: &Output) -> Result<()> {
         "energy_j",
     ]);
     let mut hall = Csv::new(&["current_ma", "pulse_ms", "t_s", "hall_counts", "hall_delta"]);
-    let mut radius = Chart::new(
-        "Radius against time (Fig. 12)",
-        "time since pulse start (s)",
-        "radius (mm)",
-    );
-    let mut hall_chart = Chart::new(
-        "Hall deflection",
-        "time since pulse start (s)",
-        "δ0 − V^(−1/3)",
-    );
-    let levels: Vec<f64> = result.levels.iter().map(|l| l.current_ma).collect();
     for p in &result.points {
-        let name = format!("{:.0} mA, {} ms", p.current_ma, p.pulse_ms);
-        let level = levels
-            .iter()
-            .position(|&m| (m - p.current_ma).abs() < 1e-9)
-            .unwrap_or(0);
-        let same: Vec<u16> = result
-            .points
-            .iter()
-            .filter(|q| (q.current_ma - p.current_ma).abs() < 1e-9)
-            .map(|q| q.pulse_ms)
-            .collect();
-        let rgb = shade(
-            level,
-            same.iter().position(|&w| w == p.pulse_ms).unwrap_or(0),
-            same.len(),
-        );
         match &p.run {
             Ok(run) => {
                 let t = stats::first_crossing(&p.response(), result.target).unwrap_or(f64::NAN);
@@ -471,7 +429,6 @@ pub fn write(result: &SweepResult, out: &Output) -> Result<()> {
                             truth.energy_j[k],
                         ]);
                     }
-                    radius = radius.with(Series::line(name.clone(), run.radius_mm()).colored(rgb));
                 }
                 for (&t, &c) in run.t_s.iter().zip(&run.counts) {
                     hall.push(&[
@@ -482,8 +439,6 @@ pub fn write(result: &SweepResult, out: &Output) -> Result<()> {
                         run.hall.deflection(f64::from(c)),
                     ]);
                 }
-                hall_chart =
-                    hall_chart.with(Series::line(name, run.hall_deflection()).colored(rgb));
             }
             Err(why) => summary.push_text(&[
                 format!("{}", p.current_ma),
@@ -503,12 +458,10 @@ pub fn write(result: &SweepResult, out: &Output) -> Result<()> {
         out.csv("sweep_truth", &series)?;
     }
     out.csv("sweep_hall", &hall)?;
-    let panels = if radius.series.is_empty() {
-        vec![hall_chart]
-    } else {
-        vec![radius, hall_chart]
-    };
-    out.plot("fig12_radius_vs_time", &panels)?;
+    out.figure(
+        "fig12_radius_vs_time",
+        &crate::output::figures::fig12(result),
+    )?;
     Ok(())
 }
 
@@ -586,6 +539,7 @@ pub fn table(result: &SweepResult) -> Table {
 pub fn run(ctx: &Context, args: &SweepArgs) -> Result<()> {
     let result = run_sweep(&ctx.global, args, &ctx.out)?;
     write(&result, &ctx.out)?;
+
     if ctx.out.is_json() {
         return ctx.out.json(&sweep_json(&result));
     }
