@@ -133,9 +133,11 @@ pub struct Iteration {
 /// The result of [`steepest_descent`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
-    /// The optimal pulse interval found, milliseconds.
+    /// The best pulse interval the run measured, milliseconds: the trial τ (an iterate or
+    /// one of its `τ ± h` gradient probes) with the largest measured `f_obj` — not the step
+    /// the descent would have taken next.
     pub optimum_ms: f64,
-    /// `f_obj` at the optimum (last evaluated).
+    /// `f_obj` measured at [`optimum_ms`](Self::optimum_ms).
     pub f_obj: f64,
     /// Whether the step fell below the tolerance, or the optimum sits at a bound (else the
     /// iteration cap ended it).
@@ -396,6 +398,8 @@ fn run<T: Transport>(
     let mut converged = false;
     let mut at_bound = false;
     let mut iterations = 0;
+    // The best (τ, f_obj) any trial measured.
+    let mut best: Option<(f64, f64)> = None;
     while iterations < spec.max_iterations.max(1) {
         // Three trials; a refused one lowers the ceiling of admissible τ and the iteration is
         // redone (longer pulses need more heat budget, so admissibility is monotone in τ).
@@ -423,6 +427,12 @@ fn run<T: Transport>(
             continue;
         }
         iterations += 1;
+        for (&t, &(_, f)) in trials.iter().zip(&values) {
+            let t = ms(t).as_secs_f64() * 1e3;
+            if best.is_none_or(|(_, b)| f > b) {
+                best = Some((t, f));
+            }
+        }
         let [(delta, f_obj), (_, f_plus), (_, f_minus)] = values;
         let gradient = (f_plus - f_minus) / (2.0 * h);
         let sign = if gradient > 0.0 {
@@ -455,10 +465,10 @@ fn run<T: Transport>(
         }
         tau = next;
     }
-    let last = path.last().copied();
+    let (optimum_ms, f_obj) = best.unwrap_or((tau, 0.0));
     Ok(Calibration {
-        optimum_ms: last.map_or(tau, |it| it.tau_ms + it.step_ms),
-        f_obj: last.map_or(0.0, |it| it.f_obj),
+        optimum_ms,
+        f_obj,
         converged,
         at_bound,
         ceiling_ms: highest + h,
