@@ -273,6 +273,10 @@ pub struct PaperArgs {
     /// scene's).
     #[arg(long, value_name = "D", value_parser = args::duty)]
     pub calibration_duty: Option<f64>,
+    /// Skip the sensitivity study (each uncertain scene parameter moved ±20 % on its own;
+    /// emulator only).
+    #[arg(long)]
+    pub no_sensitivity: bool,
 }
 
 /// `accuracy` options.

@@ -345,6 +345,10 @@ pub fn measure_pulse(
     })
 }
 
+/// The pulse whose recovery `paper` reports beside the paper's "about 2 s" (§IV-A): the
+/// gait's 400 mA × 200 ms pulse on one segment.
+pub const RECOVERY_PULSE_MS: u16 = 200;
+
 /// Cycles of the short wave the δ fit measures, and the settling cycles left out.
 pub const FIT_CYCLES: (u16, u16) = (8, 2);
 

@@ -32,6 +32,7 @@ pub mod numerics;
 pub mod physics;
 pub mod provision;
 pub mod scene;
+pub mod sensitivity;
 pub mod serve;
 pub mod uart;
 

@@ -40,7 +40,58 @@ pub mod reference {
     pub const PULSE_MS: u16 = 200;
     /// Fig. 12's drive levels (mA).
     pub const FIG12_CURRENTS_MA: [f64; 2] = [200.0, 400.0];
+    /// Recovery of a segment after one pulse (s), §IV-A: "about 2 s".
+    pub const RECOVERY_S: f64 = 2.0;
 }
+
+/// What each figure of `paper --json` is: `input` (a scene value or arithmetic on inputs),
+/// `fitted` (restates a fit to a paper figure: see `meshworm_sim::fitting::FITTED`) or
+/// `predicted` (comes out of the model).
+pub fn provenance_of(key: &str) -> &'static str {
+    if meshworm_sim::fitting::FITTED_FIGURES.contains(&key) || key == "delta_per_segment_mm" {
+        return "fitted";
+    }
+    match key {
+        "coil_resistance_martensite_ohm"
+        | "coil_resistance_austenite_ohm"
+        | "coil_resistance_geometry_ohm"
+        | "calibration_duty"
+        | "calibration_current_equivalent_ma" => "input",
+        _ => "predicted",
+    }
+}
+
+/// The figures of the JSON that get a provenance entry.
+const FIGURE_KEYS: &[&str] = &[
+    "delta_mm",
+    "delta_per_segment_mm",
+    "speed_theory_mm_s",
+    "speed_measured_mm_s",
+    "speed_below_eq6",
+    "speed_long_wave_mm_s",
+    "speed_long_wave_theory_mm_s",
+    "delta_long_wave_mm",
+    "long_wave_back_slip_per_cycle_mm",
+    "long_wave_mean_anchors",
+    "short_wave_back_slip_per_cycle_mm",
+    "short_wave_mean_anchors",
+    "energy_per_pulse_j",
+    "energy_per_pulse_coil_geometry_j",
+    "coil_resistance_martensite_ohm",
+    "coil_resistance_austenite_ohm",
+    "coil_resistance_geometry_ohm",
+    "tau_opt_ms",
+    "calibration_duty",
+    "calibration_current_equivalent_ma",
+    "recovery_s",
+    "fig12_400ma_faster",
+    "fig12_400ma_less_energy",
+    "fig12_levels",
+    "peak_coil_short_wave_c",
+    "peak_coil_long_wave_c",
+    "interlock_trips_short_wave",
+    "interlock_trips_long_wave",
+];
 
 /// Everything the paper command measured.
 #[derive(Debug)]
@@ -51,6 +102,75 @@ struct PaperRun {
     calibration: CalibrationOutcome,
     coil_geometry: Option<CoilGeometryEnergy>,
     scene_resistance_ohm: Option<(f64, f64)>,
+    model: Option<ModelFigures>,
+}
+
+/// Figures measured on the emulator only, through the firmware, from the ground truth.
+#[derive(Debug)]
+struct ModelFigures {
+    /// One 400 mA × 200 ms pulse on the segment bench.
+    pulse: meshworm_sim::fitting::PulseResponse,
+    /// Short and long wave, as `meshworm_sim::fitting` measures them (slip, anchors).
+    short: meshworm_sim::fitting::GaitMeasurement,
+    long: meshworm_sim::fitting::GaitMeasurement,
+    /// ±20 % on each uncertain parameter, unless `--no-sensitivity`.
+    sensitivity: Option<meshworm_sim::sensitivity::Sensitivity>,
+}
+
+/// The emulator-only figures: recovery after one pulse, slip and anchors of both waves, and
+/// the sensitivity study.
+fn model_figures(
+    global: &GlobalArgs,
+    cycles: u16,
+    with_sensitivity: bool,
+) -> Result<Option<ModelFigures>> {
+    use meshworm_sim::fitting::{RECOVERY_PULSE_MS, measure_gait, measure_pulse, paper_gait};
+    if global.port.is_some() {
+        return Ok(None);
+    }
+    let paper = load_scene(global.sim.as_deref(), "paper")?.scene;
+    let bench = load_scene(
+        Some(global.sim.as_deref().unwrap_or("segment-bench")),
+        "segment-bench",
+    )?
+    .scene;
+    let settle = (cycles / 4).clamp(1, 2);
+    let seed = global.seed;
+    let short = measure_gait(&paper, paper_gait(1, cycles), settle, seed)
+        .context("short wave (model figures)")?;
+    let long = measure_gait(&paper, paper_gait(2, cycles), settle, seed)
+        .context("long wave (model figures)")?;
+    let pulse = measure_pulse(
+        &bench,
+        RECOVERY_PULSE_MS,
+        Duty::FULL,
+        std::time::Duration::from_secs(8),
+        seed,
+    )
+    .context("recovery pulse")?;
+    let sensitivity = if with_sensitivity {
+        let options = meshworm_sim::sensitivity::Options {
+            seed,
+            ..Default::default()
+        };
+        Some(
+            meshworm_sim::sensitivity::sensitivity(
+                &paper,
+                &bench,
+                meshworm_sim::sensitivity::UNCERTAIN,
+                &options,
+            )
+            .context("sensitivity study")?,
+        )
+    } else {
+        None
+    };
+    Ok(Some(ModelFigures {
+        pulse,
+        short,
+        long,
+        sensitivity,
+    }))
 }
 
 /// The energy of one gait pulse on a copy of the scene whose coil resistance is the one of the
@@ -210,6 +330,7 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
             calibration,
             coil_geometry: None,
             scene_resistance_ohm: None,
+            model: None,
         });
     }
     // The emulator: independent experiments on fresh boards, two at a time.
@@ -223,6 +344,7 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
         let short = gait_on(global, None, 1, args.cycles, "short-wave", out)?;
         let sweep = run_sweep(&bench_global, &sweep_args, out)?;
         let coil_geometry = coil_geometry_energy(global, out)?;
+        let model = model_figures(global, args.cycles, !args.no_sensitivity)?;
         let (long, calibration) = long
             .join()
             .map_err(|_| anyhow::anyhow!("the long-wave experiment failed"))??;
@@ -233,6 +355,7 @@ fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
             calibration,
             coil_geometry,
             scene_resistance_ohm: scene_resistance(global),
+            model,
         })
     })
 }
@@ -327,12 +450,13 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         }
     };
     let hall_mean = |s: &super::gait::GaitSummary| crate::stats::mean(&s.delta_hall);
-    let mut t = Table::new(&["quantity", "paper", "this run", "difference"]);
+    let mut t = Table::new(&["quantity", "paper", "this run", "difference", "kind"]);
     t.row(&[
         "δ, mean segment length change (mm)".to_string(),
         num(reference::DELTA_MM, 2),
         tracked(short.delta_truth_mean_mm, 2),
         rel_diff(short.delta_truth_mean_mm, reference::DELTA_MM),
+        "fitted".to_string(),
     ]);
     t.row(&[
         "hall sensors: swing per cycle, short / long wave (V^-1/3)".to_string(),
@@ -343,24 +467,28 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             num(hall_mean(&long), 4)
         ),
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "eq. 6 speed δ·N_w·l_w·f, short wave (mm/s)".to_string(),
         num(reference::SPEED_THEORY_MM_S, 2),
         tracked(short.speed_theory_mm_s, 2),
         rel_diff(short.speed_theory_mm_s, reference::SPEED_THEORY_MM_S),
+        "fitted".to_string(),
     ]);
     t.row(&[
         "measured speed, short wave (mm/s)".to_string(),
         num(reference::SPEED_MEASURED_MM_S, 2),
         tracked(short.speed_measured_mm_s, 2),
         rel_diff(short.speed_measured_mm_s, reference::SPEED_MEASURED_MM_S),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "measured below eq. 6 by".to_string(),
         rel_diff(reference::SPEED_MEASURED_MM_S, reference::SPEED_THEORY_MM_S),
         rel_diff(short.speed_measured_mm_s, short.speed_theory_mm_s),
         String::new(),
+        "predicted".to_string(),
     ]);
     let long_slower = long.speed_measured_mm_s < short.speed_measured_mm_s;
     t.row(&[
@@ -376,6 +504,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             tracked(f64::NAN, 2)
         },
         String::new(),
+        "predicted".to_string(),
     ]);
     let r_scene = run
         .scene_resistance_ohm
@@ -386,6 +515,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         format!("≈ {}", num(reference::ENERGY_PER_PULSE_J, 1)),
         metered(short.energy_per_pulse_j, 2),
         rel_diff(short.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+        "predicted".to_string(),
     ]);
     if let Some(c) = run.coil_geometry {
         t.row(&[
@@ -396,6 +526,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "(≈ 100 Ω implied)".to_string(),
             num(c.energy_per_pulse_j, 2),
             rel_diff(c.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+            "predicted".to_string(),
         ]);
     }
     let yes = |b: Option<bool>| match b {
@@ -421,6 +552,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             num(l200.map(|l| l.time_to_target_s).unwrap_or(f64::NAN), 2)
         ),
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "Fig. 12: 400 mA spends less energy to get there".to_string(),
@@ -436,6 +568,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             )
         },
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         format!(
@@ -445,7 +578,44 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         format!("≈ {}", num(reference::TAU_OPT_MS, 0)),
         num(run.calibration.tau_opt_ms, 0),
         rel_diff(run.calibration.tau_opt_ms, reference::TAU_OPT_MS),
+        "predicted".to_string(),
     ]);
+    if let Some(m) = &run.model {
+        let recovery = m.pulse.recovery_s.unwrap_or(f64::NAN);
+        t.row(&[
+            "recovery after one 400 mA × 200 ms pulse, segment bench (s)".to_string(),
+            format!("≈ {}", num(reference::RECOVERY_S, 1)),
+            if recovery.is_finite() {
+                num(recovery, 2)
+            } else {
+                "not within 8 s".to_string()
+            },
+            rel_diff(recovery, reference::RECOVERY_S),
+            "predicted".to_string(),
+        ]);
+        t.row(&[
+            "back-slip per cycle, short / long wave (mm)".to_string(),
+            "(long: poor anchoring)".to_string(),
+            format!(
+                "{} / {}",
+                num(m.short.back_slip_per_cycle_m * 1e3, 2),
+                num(m.long.back_slip_per_cycle_m * 1e3, 2)
+            ),
+            String::new(),
+            "predicted".to_string(),
+        ]);
+        t.row(&[
+            "segments anchoring (≥ 10 % of the weight), short / long wave".to_string(),
+            "3 (short wave)".to_string(),
+            format!(
+                "{} / {}",
+                num(m.short.mean_anchors, 2),
+                num(m.long.mean_anchors, 2)
+            ),
+            String::new(),
+            "predicted".to_string(),
+        ]);
+    }
     let subtitle = format!(
         "meshworm-bench paper — {} cycles per gait, {} (the hall sensors' noise), on {}",
         args.cycles,
@@ -476,13 +646,18 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         run.calibration.target,
         run.calibration.drive_note()
     ));
-    notes.push(
-        "Fitted, not predicted: δ (by mesh.braid_turns), the short-wave measured speed (by \
-         ground.contact_stiffness_n_m) and τ (by calibration.duty) were tuned to the paper's \
-         values (FITTING in sim-target/src/physics/mod.rs); the other rows are predictions of \
-         the model."
-            .to_string(),
-    );
+    notes.push(format!(
+        "Kind: `fitted` rows restate a fit to the paper ({}: see meshworm_sim::fitting::FITTED); \
+         `input` rows are scene values; every `predicted` row comes out of the model.",
+        meshworm_sim::fitting::FITTED
+            .iter()
+            .map(|f| format!("{} fitted to {}", f.key, f.figure))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
+        notes.push(sensitivity_note(sens));
+    }
     let report = Report {
         title: "Meshworm: the paper's results on this run".to_string(),
         subtitle: subtitle.clone(),
@@ -490,8 +665,30 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         notes: notes.clone(),
     }
     .write(&ctx.out)?;
+    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
+        write_sensitivity(sens, &ctx.out)?;
+    }
     if ctx.out.is_json() {
-        return ctx.out.json(&json!({
+        let m = run.model.as_ref();
+        let mut v = json!({
+            "speed_below_eq6": finite(1.0 - short.speed_measured_mm_s / short.speed_theory_mm_s),
+            "recovery_s": m.and_then(|m| m.pulse.recovery_s).map(finite),
+            "recovery_pulse_ms": meshworm_sim::fitting::RECOVERY_PULSE_MS,
+            "short_wave_back_slip_per_cycle_mm": m.map(|m| finite(m.short.back_slip_per_cycle_m * 1e3)),
+            "short_wave_mean_anchors": m.map(|m| finite(m.short.mean_anchors)),
+            "long_wave_back_slip_per_cycle_mm": m.map(|m| finite(m.long.back_slip_per_cycle_m * 1e3)),
+            "long_wave_mean_anchors": m.map(|m| finite(m.long.mean_anchors)),
+            "fitted_parameters": meshworm_sim::fitting::FITTED.iter().map(|f| json!({
+                "key": f.key, "figure": f.figure, "how": f.how,
+            })).collect::<Vec<_>>(),
+            "sensitivity": m.and_then(|m| m.sensitivity.as_ref()).map(sensitivity_json),
+        });
+        let provenance: serde_json::Map<String, serde_json::Value> = FIGURE_KEYS
+            .iter()
+            .map(|&k| (k.to_string(), json!(provenance_of(k))))
+            .collect();
+        v["provenance"] = serde_json::Value::Object(provenance);
+        let rest = json!({
             "delta_mm": finite(short.delta_truth_mean_mm),
             "speed_theory_mm_s": finite(short.speed_theory_mm_s),
             "speed_measured_mm_s": finite(short.speed_measured_mm_s),
@@ -521,7 +718,13 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "run_time_s": elapsed,
             "output_dir": ctx.out.dir().display().to_string(),
             "report": report.display().to_string(),
-        }));
+        });
+        if let (Some(a), Some(b)) = (v.as_object_mut(), rest.as_object()) {
+            for (k, x) in b {
+                a.insert(k.clone(), x.clone());
+            }
+        }
+        return ctx.out.json(&v);
     }
     ctx.out.say(subtitle);
     ctx.out.say(t);
@@ -531,5 +734,155 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     ctx.out.say_written();
     ctx.out
         .say(format!("run time {:.1} s", started.elapsed().as_secs_f64()));
+    Ok(())
+}
+
+/// `sensitivity` of `paper --json`: figure → parameter → `[low, high]` (the figure with the
+/// parameter at −20 % and +20 %), with the nominal, the elasticities and the no-knife-edge
+/// verdict.
+fn sensitivity_json(s: &meshworm_sim::sensitivity::Sensitivity) -> serde_json::Value {
+    let mut bands = serde_json::Map::new();
+    let mut elasticities = serde_json::Map::new();
+    for (fig, by_param) in &s.bands {
+        let mut b = serde_json::Map::new();
+        let mut e = serde_json::Map::new();
+        for (key, band) in by_param {
+            b.insert(
+                (*key).to_string(),
+                json!([band.low.map(finite), band.high.map(finite)]),
+            );
+            e.insert((*key).to_string(), json!(band.elasticity.map(finite)));
+        }
+        bands.insert((*fig).to_string(), serde_json::Value::Object(b));
+        elasticities.insert((*fig).to_string(), serde_json::Value::Object(e));
+    }
+    let mut out = serde_json::Value::Object(bands);
+    out["nominal"] = json!(
+        s.nominal
+            .iter()
+            .map(|(k, v)| ((*k).to_string(), json!(finite(*v))))
+            .collect::<serde_json::Map<_, _>>()
+    );
+    out["elasticities"] = serde_json::Value::Object(elasticities);
+    out["step"] = json!(meshworm_sim::sensitivity::STEP);
+    out["parameters"] = json!(
+        meshworm_sim::sensitivity::UNCERTAIN
+            .iter()
+            .map(|p| json!({"key": p.key, "source": p.source}))
+            .collect::<Vec<_>>()
+    );
+    out["knife_edges"] = json!(
+        s.knife_edges()
+            .iter()
+            .map(|k| json!({"key": k.key, "speeds_mm_s": [k.speeds.0, k.speeds.1], "nominal_mm_s": k.nominal}))
+            .collect::<Vec<_>>()
+    );
+    out["interlock_trips"] = json!(
+        s.trips
+            .iter()
+            .map(|(k, end, n)| json!({"key": k, "end": end, "trips": n}))
+            .collect::<Vec<_>>()
+    );
+    out
+}
+
+/// One line on the sensitivity study: the widest band of the short-wave speed and the knife
+/// edges, if any.
+fn sensitivity_note(s: &meshworm_sim::sensitivity::Sensitivity) -> String {
+    let nominal = s
+        .nominal
+        .get("speed_measured_mm_s")
+        .copied()
+        .unwrap_or(f64::NAN);
+    let (mut lo, mut hi) = (nominal, nominal);
+    let mut widest = ("", 0.0_f64);
+    if let Some(bands) = s.bands.get("speed_measured_mm_s") {
+        for (key, b) in bands {
+            for v in [b.low, b.high].into_iter().flatten() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            if let Some(e) = b.elasticity
+                && e.abs() > widest.1.abs()
+            {
+                widest = (key, e);
+            }
+        }
+    }
+    let edges = s.knife_edges();
+    format!(
+        "Sensitivity (each of {} uncertain parameters ±{:.0} % on its own): short-wave speed \
+         {:.2}–{:.2} mm/s around {:.2}; largest elasticity {} = {:.2}; {}.",
+        meshworm_sim::sensitivity::UNCERTAIN.len(),
+        meshworm_sim::sensitivity::STEP * 100.0,
+        lo,
+        hi,
+        nominal,
+        widest.0,
+        widest.1,
+        if edges.is_empty() {
+            "no knife edge (none stops the worm or moves its speed by more than 2×)".to_string()
+        } else {
+            format!(
+                "KNIFE EDGE: {}",
+                edges
+                    .iter()
+                    .map(|k| k.key)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    )
+}
+
+/// The sensitivity as a CSV (figure, parameter, low, nominal, high, elasticity) and a plot of
+/// the short-wave speed's elasticities.
+fn write_sensitivity(s: &meshworm_sim::sensitivity::Sensitivity, out: &Output) -> Result<()> {
+    let mut csv = crate::output::Csv::new(&[
+        "figure",
+        "parameter",
+        "low_minus_20pct",
+        "nominal",
+        "high_plus_20pct",
+        "elasticity",
+    ]);
+    let text = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    for (fig, bands) in &s.bands {
+        for (key, b) in bands {
+            csv.push_text(&[
+                (*fig).to_string(),
+                (*key).to_string(),
+                text(b.low),
+                text(s.nominal.get(fig).copied()),
+                text(b.high),
+                text(b.elasticity),
+            ]);
+        }
+    }
+    out.csv("sensitivity", &csv)?;
+    let keys: Vec<&str> = meshworm_sim::sensitivity::UNCERTAIN
+        .iter()
+        .map(|p| p.key)
+        .collect();
+    let mut chart = crate::output::plot::Chart::new(
+        "Sensitivity: elasticity d ln(figure) / d ln(parameter), each parameter ±20 % alone",
+        "uncertain parameter (index in the labels)",
+        "elasticity (1)",
+    );
+    for fig in ["speed_measured_mm_s", "speed_long_wave_mm_s", "recovery_s"] {
+        let Some(bands) = s.bands.get(fig) else {
+            continue;
+        };
+        let (points, labels): (Vec<(f64, f64)>, Vec<String>) = keys
+            .iter()
+            .enumerate()
+            .filter_map(|(i, k)| {
+                let e = bands.get(k)?.elasticity?;
+                Some((((i + 1) as f64, e), format!("{}", i + 1)))
+            })
+            .unzip();
+        chart = chart.with(crate::output::plot::Series::marked(fig, points).labelled(labels));
+    }
+    out.plot("sensitivity", &[chart])?;
     Ok(())
 }
