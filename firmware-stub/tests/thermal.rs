@@ -254,9 +254,7 @@ fn a_closed_loop_that_never_reaches_its_target_is_cut_at_the_last_admissible_tic
             let wire_max = wire_max_k(&p);
             let (wire_c, _) = bench.fw.thermal_bounds_c(1, Millis(cut)).unwrap();
             assert!(wire_c - 25.0 + ripple <= wire_max, "{wire_c} + {ripple}");
-            assert!(
-                f64::from(model.evolve(model.cold(), d, cut + 1).wire_k) + ripple > wire_max
-            );
+            assert!(f64::from(model.evolve(model.cold(), d, cut + 1).wire_k) + ripple > wire_max);
         }
     }
 }

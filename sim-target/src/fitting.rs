@@ -215,8 +215,7 @@ pub fn measure_gait(
         })
         .count();
     let energy_per_pulse_j = (b.energy_j - a.energy_j) / pulses.max(1) as f64;
-    let eq6_m_s =
-        delta_m * f64::from(gait.waves) * f64::from(gait.wave_length) / period;
+    let eq6_m_s = delta_m * f64::from(gait.waves) * f64::from(gait.wave_length) / period;
     let mut back = 0.0;
     let (mut anchors, mut max_share) = (0.0, 0.0);
     for w in window.windows(2) {
@@ -367,7 +366,13 @@ fn with_braid_turns(scene: &Scene, n: f64) -> Scene {
 /// As [`measure_gait`].
 pub fn short_wave_delta(scene: &Scene, n: f64, seed: u64) -> Result<f64, MeasureError> {
     let (cycles, settle) = FIT_CYCLES;
-    Ok(measure_gait(&with_braid_turns(scene, n), paper_gait(1, cycles), settle, seed)?.delta_m)
+    Ok(measure_gait(
+        &with_braid_turns(scene, n),
+        paper_gait(1, cycles),
+        settle,
+        seed,
+    )?
+    .delta_m)
 }
 
 /// Refits `mesh.braid_turns` (see the [module docs](self)): bisection on N in `[0.55, 0.85]`

@@ -988,7 +988,10 @@ impl Scene {
             }
             for (f, v) in [
                 ("mesh_thermal.heat_capacity_j_k", mt.heat_capacity_j_k),
-                ("mesh_thermal.conductance_to_air_w_k", mt.conductance_to_air_w_k),
+                (
+                    "mesh_thermal.conductance_to_air_w_k",
+                    mt.conductance_to_air_w_k,
+                ),
             ] {
                 if !(v.is_finite() && v > 0.0) {
                     return err(f, "must be positive");

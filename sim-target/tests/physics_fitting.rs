@@ -15,7 +15,10 @@ fn refitting_braid_turns_gives_the_scenes_value() {
     assert_eq!(FITTED[0].key, "mesh.braid_turns");
     let shipped = scene.mesh.as_ref().unwrap().braid_turns;
     let (n, delta) = fit_braid_turns(&scene, 1).unwrap();
-    eprintln!("refit mesh.braid_turns = {n:.5} (δ {:.3} mm); scene {shipped}", delta * 1e3);
+    eprintln!(
+        "refit mesh.braid_turns = {n:.5} (δ {:.3} mm); scene {shipped}",
+        delta * 1e3
+    );
     assert!((delta - PAPER_DELTA_M).abs() <= DELTA_TOLERANCE_M);
     // the scene's value is the refit's, to the bisection's resolution of δ (δ ∝ N roughly:
     // 0.02 mm of 9.98 mm is 0.2 %)

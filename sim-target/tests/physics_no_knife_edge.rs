@@ -19,7 +19,10 @@ fn no_uncertain_parameter_moved_20_percent_stops_the_worm_or_doubles_its_speed()
     };
     let s = sensitivity(&paper, &bench, UNCERTAIN, &options).unwrap();
     let nominal = s.nominal["speed_measured_mm_s"];
-    assert!(nominal > 0.0, "the nominal worm does not walk: {nominal} mm/s");
+    assert!(
+        nominal > 0.0,
+        "the nominal worm does not walk: {nominal} mm/s"
+    );
     for (key, band) in &s.bands["speed_measured_mm_s"] {
         eprintln!(
             "{key:40} {:>7.3} {:>7.3} (nominal {nominal:.3}) elasticity {:?}",

@@ -87,6 +87,7 @@ const FIGURE_KEYS: &[&str] = &[
     "fig12_400ma_faster",
     "fig12_400ma_less_energy",
     "fig12_levels",
+    "fig12_points",
     "peak_coil_short_wave_c",
     "peak_coil_long_wave_c",
     "interlock_trips_short_wave",
@@ -706,6 +707,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "fig12_400ma_faster": faster,
             "fig12_400ma_less_energy": less_energy,
             "fig12_levels": super::sweep::sweep_json(&run.sweep)["levels"].clone(),
+            "fig12_points": super::sweep::sweep_json(&run.sweep)["points"].clone(),
             "delta_per_segment_mm": short.delta_truth_mm.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
             "peak_coil_short_wave_c": finite(short.peak_coil_c),
             "peak_coil_long_wave_c": finite(long.peak_coil_c),
@@ -825,11 +827,7 @@ fn sensitivity_note(s: &meshworm_sim::sensitivity::Sensitivity) -> String {
         } else {
             format!(
                 "KNIFE EDGE: {}",
-                edges
-                    .iter()
-                    .map(|k| k.key)
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                edges.iter().map(|k| k.key).collect::<Vec<_>>().join(", ")
             )
         }
     )

@@ -26,7 +26,9 @@ use crate::target::{Target, check_samples, load_scene};
 use crate::{bail_usage, usage::usage};
 
 /// Pulse widths tried when none are given (ms); each level keeps those its interlocks allow.
-const DEFAULT_WIDTHS_MS: [u16; 7] = [100, 200, 300, 500, 1000, 1500, 2000];
+const DEFAULT_WIDTHS_MS: [u16; 12] = [
+    100, 200, 300, 400, 500, 600, 800, 1000, 1200, 1400, 1600, 2000,
+];
 
 /// A planned point: drive level (mA), its duty, pulse width (ms).
 type Planned = (f64, Duty, u16);

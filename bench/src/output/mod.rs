@@ -107,7 +107,17 @@ impl Output {
         if self.json {
             let mut value = value.clone();
             if let Some(object) = value.as_object_mut() {
-                object.insert("provenance".to_string(), self.provenance());
+                // A command's own provenance entries (`paper`: each figure's kind, keyed like
+                // the figures) stand beside the run's.
+                let mut run = self.provenance();
+                if let (Some(serde_json::Value::Object(own)), Some(run)) =
+                    (object.remove("provenance"), run.as_object_mut())
+                {
+                    for (k, v) in own {
+                        run.entry(k).or_insert(v);
+                    }
+                }
+                object.insert("provenance".to_string(), run);
             }
             let text =
                 serde_json::to_string_pretty(&value).context("cannot encode the JSON result")?;

@@ -157,7 +157,9 @@ pub enum ProvisioningError {
     FinishAboveLimit,
     /// A mesh coupling above 1000 ‰, a zero mesh time constant with a coupling, or a contact
     /// conductance without a coupling.
-    #[error("mesh coupling above 1000 permille, zero mesh time constant, or contact without coupling")]
+    #[error(
+        "mesh coupling above 1000 permille, zero mesh time constant, or contact without coupling"
+    )]
     BadMesh,
 }
 
@@ -495,12 +497,7 @@ impl ThermalModel {
     /// ```
     #[must_use]
     pub fn peak_after_off(&self, s: ThermalState) -> (f64, f64) {
-        let r = self.run(
-            f64::from(s.wire_k),
-            f64::from(s.mesh_k),
-            0.0,
-            f64::INFINITY,
-        );
+        let r = self.run(f64::from(s.wire_k), f64::from(s.mesh_k), 0.0, f64::INFINITY);
         (r.max_w.max(0.0), r.max_m)
     }
 

@@ -57,8 +57,16 @@ fn closed_form_matches_a_numerical_integration() {
         ] {
             let r = m.run(w0, m0, rate, ms);
             let (w, mm, pw, pm) = integrate(&m, w0, m0, rate, ms);
-            assert!((w - r.w).abs() < 1e-5, "W {w} vs {} ({w0}, {m0}, {rate}, {ms})", r.w);
-            assert!((mm - r.m).abs() < 1e-5, "M {mm} vs {} ({w0}, {m0}, {rate}, {ms})", r.m);
+            assert!(
+                (w - r.w).abs() < 1e-5,
+                "W {w} vs {} ({w0}, {m0}, {rate}, {ms})",
+                r.w
+            );
+            assert!(
+                (mm - r.m).abs() < 1e-5,
+                "M {mm} vs {} ({w0}, {m0}, {rate}, {ms})",
+                r.m
+            );
             assert!((pw - r.max_w).abs() < 1e-4, "max W {pw} vs {}", r.max_w);
             assert!((pm - r.max_m).abs() < 1e-4, "max M {pm} vs {}", r.max_m);
         }
@@ -89,8 +97,14 @@ fn peak_after_off_matches_a_scan() {
                 sw = sw.max(r.w);
                 sm = sm.max(r.m);
             }
-            assert!((pw - sw.max(0.0)).abs() < 1e-6 * sw.abs().max(1.0), "{w} {mesh}: {pw} vs {sw}");
-            assert!((pm - sm).abs() < 1e-6 * sm.abs().max(1.0), "{w} {mesh}: {pm} vs {sm}");
+            assert!(
+                (pw - sw.max(0.0)).abs() < 1e-6 * sw.abs().max(1.0),
+                "{w} {mesh}: {pw} vs {sw}"
+            );
+            assert!(
+                (pm - sm).abs() < 1e-6 * sm.abs().max(1.0),
+                "{w} {mesh}: {pm} vs {sm}"
+            );
         }
     }
 }
@@ -119,7 +133,11 @@ fn equal_time_constants_are_handled() {
     for t in 0..30_000 {
         scan = scan.max(m.run(100.0, 10.0, 0.0, f64::from(t)).m);
     }
-    assert!((r.max_m - scan).abs() < 1e-6 * scan, "{} vs {scan}", r.max_m);
+    assert!(
+        (r.max_m - scan).abs() < 1e-6 * scan,
+        "{} vs {scan}",
+        r.max_m
+    );
 }
 
 #[test]

@@ -47,40 +47,16 @@
 //!
 //! # FITTING
 //!
-//! The parameters with no public source were fitted by hand against the paper's figures, with
-//! the test-only gait schedule ([`schedule`]) applied to the World directly (the
-//! firmware-driven checks are the board's `paper_*` tests), in this order; `scenes/paper.toml`
-//! states each value beside its key:
-//!
-//! 1. `coil.wraps = 2`: physics.md's coil geometry (0.65 m of wire, ≈ 690 turns, ≈ 82 Ω) has a
-//!    solid length of 69 mm, the whole circumference: a coil wrapped once could not contract.
-//!    Two wraps keep the wire length (and its resistance) with a pitch of 2·d at rest.
-//! 2. `coil.austenite_free_fraction = 0.80`, `coil.transformation_shear_strain = 0.0155`: the
-//!    fully martensitic coil is just slack at the rest radius (free length 1.02 × the rest coil
-//!    length), and the austenitic coil pulls a free segment (segment-bench) in by ≈ 2 mm.
-//! 3. `mesh.radial_stiffness_n_m = 300` (with the coil's ≈ 3000 N/m radial stiffness in
-//!    austenite it sets Δr ≈ 2 mm), `mesh.jam_scale_m = 0.5 mm` (braid jamming: without it the
-//!    segments the tendons shorten collapse — snap-through — as soon as two coils are hot at
-//!    once) and `mesh.braid_turns = 0.64` (N sets how much length a radius change buys, eq. 2):
-//!    N was scanned until the short-wave mean length change δ (max − min of each segment's
-//!    length per cycle, averaged over segments and the last 10 of 20 cycles) came out near the
-//!    paper's: 0.60 → 8.5 mm, 0.64 → 9.9 mm, 0.66 → 10.7 mm.
-//! 4. `ground.contact_stiffness_n_m = 7.4` with `ground.body_weight_n = 0.05` (only the ratio,
-//!    a contact compliance of ≈ 7 mm, matters; μ cancels out of the quasi-static translation):
-//!    it decides how evenly segments of nearly equal radius share the load, and so how much the
-//!    anchors slip. Scanned for the short-wave speed: 7.3 → 3.28, 7.5 → 3.55, 7.7 → 3.71,
-//!    8 → 3.83 mm/s (sensitive: the weighted median switches anchors). Stiffer contact (one
-//!    anchor carries everything) makes the body *faster* than eq. 6 (≈ 2× at 200 N/m): the
-//!    eq. 6 ideal needs all uncontracted segments anchored.
-//! 5. `calibration.duty = 0.32`: the duty at which the optimum of f_obj = (1 − t/2 s)·δ(t) on
-//!    segment-bench lies near the paper's τ (0.25 → 904 ms, 0.32 → 649 ms), checked by the
-//!    `physics_calibration` test with its own grid + golden-section search.
-//!
-//! The speed gap below eq. 6 (14 % at the fitted values; the paper measured 13 %) is not a
-//! factor: it comes out of segments that have not recovered their length when the next
-//! contraction arrives (a coil cools back through Ms–Mf in ≈ 2 s, still partly austenitic it
-//! resists the tendon's induced shortening) and of anchors that slip where the normal load is
-//! shared by segments whose centres move differently.
+//! One parameter is fitted, `mesh.braid_turns` to the paper's δ, in [`crate::fitting`]
+//! (`FITTED` lists it with the figure and the method; `tests/physics_fitting.rs` reruns the fit
+//! through the firmware and lands on the scene's value). The coil's geometry and mechanics
+//! (`coil.wraps`, `coil.austenite_free_fraction`, `coil.transformation_shear_strain`,
+//! `mesh.radial_stiffness_n_m`, `mesh.jam_scale_m`) are set from a single-segment bench
+//! (segment-bench: Δr ≈ 2 mm), each with its reason beside its key in `scenes/paper.toml`.
+//! Everything else — heat transfer, the supply, the mesh node, the ground — is an input with
+//! its source beside its key, and every locomotion figure (speed, its gap to eq. 6, the long
+//! wave, τ_opt, recovery, energy) is a prediction: `paper` marks each row `input`, `fitted`
+//! or `predicted`, and [`crate::sensitivity`] moves each uncertain input ±20 %.
 //!
 //! # Long bodies and eq. 6
 //!
@@ -354,7 +330,8 @@ impl EnergyBalance {
 /// # Ok::<(), meshworm_sim::scene::SceneError>(())
 /// ```
 pub fn stress_shift_k(scene: &Scene) -> f64 {
-    let (Some(w), Some(c), Some(m), Some(_)) = (&scene.wire, &scene.coil, &scene.mesh, &scene.phase)
+    let (Some(w), Some(c), Some(m), Some(_)) =
+        (&scene.wire, &scene.coil, &scene.mesh, &scene.phase)
     else {
         return 0.0;
     };
@@ -369,7 +346,11 @@ pub fn stress_shift_k(scene: &Scene) -> f64 {
     let wahl = (4.0 * index - 1.0) / (4.0 * index - 4.0) + 0.615 / index;
     let tau = 8.0 * tension * dm * wahl / (std::f64::consts::PI * d * d * d);
     let shift = 3f64.sqrt() * tau / (slope_mpa_k * 1e6);
-    if shift.is_finite() { shift.max(0.0) } else { 0.0 }
+    if shift.is_finite() {
+        shift.max(0.0)
+    } else {
+        0.0
+    }
 }
 
 /// The simulated robot.

@@ -261,8 +261,16 @@ mod tests {
                 iy += 0.5 * h * (y + ny);
                 (x, y) = (nx, ny);
             }
-            assert!((f.wire.at(3.0) - x).abs() < 1e-8, "{} vs {x}", f.wire.at(3.0));
-            assert!((f.mesh.at(3.0) - y).abs() < 1e-8, "{} vs {y}", f.mesh.at(3.0));
+            assert!(
+                (f.wire.at(3.0) - x).abs() < 1e-8,
+                "{} vs {x}",
+                f.wire.at(3.0)
+            );
+            assert!(
+                (f.mesh.at(3.0) - y).abs() < 1e-8,
+                "{} vs {y}",
+                f.mesh.at(3.0)
+            );
             assert!((f.wire.integral(3.0) - ix).abs() < 1e-6);
             assert!((f.mesh.integral(3.0) - iy).abs() < 1e-6);
         }

@@ -350,12 +350,21 @@ mod tests {
         for t in [70.0, 75.0, 80.0, 85.0, 89.0] {
             let x = b.xi(&h, t);
             let f = b.at(&h, h.shifted(t, x.v));
-            assert!((x.v - f.v.clamp(0.0, 1.0)).abs() < 1e-12, "{t}: {} vs {}", x.v, f.v);
+            assert!(
+                (x.v - f.v.clamp(0.0, 1.0)).abs() < 1e-12,
+                "{t}: {} vs {}",
+                x.v,
+                f.v
+            );
             let e = 1e-5;
             let d = (b.xi(&h, t + e).v - b.xi(&h, t - e).v) / (2.0 * e);
             assert!((d - x.d1).abs() < 1e-6, "{t}: {d} vs {}", x.d1);
             let dd = (b.xi(&h, t + e).d1 - b.xi(&h, t - e).d1) / (2.0 * e);
-            assert!((dd - x.d2).abs() < 1e-4 * dd.abs().max(1e-3), "{t}: {dd} vs {}", x.d2);
+            assert!(
+                (dd - x.d2).abs() < 1e-4 * dd.abs().max(1e-3),
+                "{t}: {dd} vs {}",
+                x.d2
+            );
         }
         // the band widens to A_f + S
         assert!(b.xi(&h, 79.0).v > 0.05);

@@ -301,8 +301,7 @@ impl WireModel {
         counters.steps += 1;
         let (wire_peak, wire_at) = peaks.wire;
         s.peak_temperature_c = s.peak_temperature_c.max(wire_peak);
-        if wire_peak > self.max_temperature_c
-            || s.wire_damage.is_some_and(|d| wire_peak > d.peak_c)
+        if wire_peak > self.max_temperature_c || s.wire_damage.is_some_and(|d| wire_peak > d.peak_c)
         {
             let first = peaks.wire_cross.unwrap_or(0.0);
             record(
@@ -319,7 +318,13 @@ impl WireModel {
             && (mesh_peak > tg || s.mesh_damage.is_some_and(|d| mesh_peak > d.peak_c))
         {
             let first = peaks.mesh_cross.unwrap_or(0.0);
-            record(&mut s.mesh_damage, tg, start + first, mesh_peak, start + mesh_at);
+            record(
+                &mut s.mesh_damage,
+                tg,
+                start + first,
+                mesh_peak,
+                start + mesh_at,
+            );
         }
     }
 
@@ -352,18 +357,18 @@ impl WireModel {
     fn rate_now(&self, s: &CoilState, duty: f64) -> f64 {
         match self.kinetics {
             Some(PhaseKinetics::Rate) => {
-                self.rhs_rate(
-                    &s.branch,
-                    s.temperature_c,
-                    s.xi,
-                    s.mesh_temperature_c,
-                    duty,
-                )
-                .0[0]
+                self.rhs_rate(&s.branch, s.temperature_c, s.xi, s.mesh_temperature_c, duty)
+                    .0[0]
             }
             _ => {
-                self.rhs_algebraic(&s.branch, s.temperature_c, s.mesh_temperature_c, duty, false)
-                    .0
+                self.rhs_algebraic(
+                    &s.branch,
+                    s.temperature_c,
+                    s.mesh_temperature_c,
+                    duty,
+                    false,
+                )
+                .0
             }
         }
     }
