@@ -120,7 +120,8 @@ impl Solution {
                 return None;
             }
             let ratio = -(c2 * self.l2) / (c1 * self.l1);
-            if !(ratio > 0.0) {
+            // (NaN fails this too)
+            if ratio.is_nan() || ratio <= 0.0 {
                 return None;
             }
             let t = libm::log(ratio) / gap;

@@ -64,7 +64,7 @@ impl Exponentials {
         }
         // a·e^{λ₁t} + b·e^{λ₂t} = 0  ⇔  e^{(λ₁−λ₂)t} = −b/a
         let ratio = -b / a;
-        if !(ratio > 0.0) {
+        if ratio.is_nan() || ratio <= 0.0 {
             return None;
         }
         let t = ratio.ln() / d;

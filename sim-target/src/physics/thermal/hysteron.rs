@@ -311,7 +311,7 @@ impl Branch {
                 lo = x;
             }
             let mut next = x - p / dp;
-            if !(next > lo && next < hi) || !next.is_finite() {
+            if !(next > lo && next < hi && next.is_finite()) {
                 next = 0.5 * (lo + hi);
             }
             if (next - x).abs() <= 1e-15 {
