@@ -16,19 +16,25 @@ use super::Context;
 use super::gait::{duty_from_fraction, duty_text, finite, hall_laws};
 use crate::cli::{DriveArgs, PulseArgs};
 use crate::hall::HallLaw;
+use crate::output::partial::keep_on_error;
 use crate::output::table::num;
 use crate::output::{Csv, Output, Table};
 use crate::target::{Target, TelemetryDrain, check_samples, summarize_events};
 use crate::{bail_usage, usage::usage};
 
-/// The full-duty coil current (A) of a target: the scene's supply on the emulator, or
-/// `--full-scale-ma` on a board.
+/// The full-duty coil current (A) of a target: `--full-scale-ma` when given, else the scene's
+/// supply on the emulator, else the drive current the board is provisioned for (its
+/// `Provisioning`; 0 there means the board does not say).
 pub fn full_scale_a(target: &Target, full_scale_ma: Option<f64>) -> Option<f64> {
     full_scale_ma.map(|ma| ma / 1000.0).or_else(|| {
         target
             .scene()
             .and_then(|s| s.supply.as_ref())
             .map(|s| s.current_a)
+            .or_else(|| {
+                let ma = target.board.provisioning().drive_current_ma;
+                (ma > 0).then(|| f64::from(ma) / 1000.0)
+            })
     })
 }
 
@@ -61,7 +67,7 @@ pub fn drive_duty(target: &Target, drive: &DriveArgs, full_scale_ma: Option<f64>
         (None, Some(ma)) => {
             let full = full_scale_a(target, full_scale_ma).ok_or_else(|| {
                 usage(
-                    "--current-ma needs --full-scale-ma on a board (the coil current at full duty)",
+                    "--current-ma needs --full-scale-ma: this board does not report its coil current at full duty",
                 )
             })?;
             duty_for_current(ma / 1000.0, full).map_err(|e| usage(e.to_string()))
@@ -223,19 +229,37 @@ pub fn run_pulse(target: &Target, spec: &PulseSpec) -> Result<PulseRun> {
         }
     };
     // Drained every 100 ms of device time, so the driver's ring never overflows.
-    target.wait(
-        Duration::from_millis(u64::from(spec.record_ms)),
-        Duration::from_millis(100),
-        |t| {
-            collect(drain.take(t)?);
+    let recorded = target
+        .wait(
+            Duration::from_millis(u64::from(spec.record_ms)),
+            Duration::from_millis(100),
+            |t| {
+                collect(drain.take(t)?);
+                Ok(())
+            },
+        )
+        .and_then(|()| target.board.unsubscribe().context("cannot stop telemetry"))
+        .and_then(|()| {
+            collect(drain.take(target)?);
             Ok(())
+        });
+    // A board lost (or Ctrl-C) midway: the hall readings received so far are kept.
+    keep_on_error(
+        recorded,
+        &format!("pulse_ch{}_sensor", spec.channel),
+        || {
+            let mut csv = Csv::new(&["t_s", "hall_counts", "hall_delta", "channels_on_mask"]);
+            for ((t, &c), &mask) in t_s.iter().zip(&counts).zip(&channels_on_mask) {
+                csv.push(&[
+                    *t,
+                    f64::from(c),
+                    hall.deflection(f64::from(c)),
+                    f64::from(mask),
+                ]);
+            }
+            (csv, t_s.len(), t_s.last().copied())
         },
     )?;
-    target
-        .board
-        .unsubscribe()
-        .context("cannot stop telemetry")?;
-    collect(drain.take(target)?);
     let events = target.board.take_events();
     let ch = usize::from(spec.channel);
     let truth = target
