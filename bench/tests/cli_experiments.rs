@@ -188,7 +188,7 @@ fn sweep_compares_drive_levels() {
             "--currents-ma",
             "200,400",
             "--pulses-ms",
-            "200,300",
+            "200,400",
             "--record-ms",
             "1500",
         ],
@@ -196,8 +196,9 @@ fn sweep_compares_drive_levels() {
     assert_eq!(v["points"].as_array().unwrap().len(), 4, "{v}");
     assert_eq!(v["levels"].as_array().unwrap().len(), 2, "{v}");
     for p in v["points"].as_array().unwrap() {
-        // 400 mA for 300 ms is past the board's I²t budget: refused, nothing done
-        if p["current_ma"] == 400.0 && p["pulse_ms"] == 300 {
+        // 400 mA for 400 ms would take the wire past its limit (the board allows ≈ 350 ms
+        // from cold): refused, nothing done
+        if p["current_ma"] == 400.0 && p["pulse_ms"] == 400 {
             assert!(p["refused"].as_str().unwrap().contains("refused"), "{p}");
         } else {
             assert!(p["refused"].is_null(), "{p}");

@@ -114,14 +114,20 @@ fn hardware_the_paper_drive_does_not_fit_stays_safe_or_is_refused_at_load() {
             }
             Err(e) => refused.push(e),
         }
-        // refused means refused at load by all three, with one line naming the field
+        // refused means refused at load by all three, with one line naming the field: the
+        // hot room, and the 25 µm wire, whose coil load shifts its austenite finish (stress ∝
+        // 1/d³, Clausius–Clapeyron) past the wire limit
         if !refused.is_empty() {
             assert_eq!(refused.len(), 3, "{name}: some commands ran: {refused:?}");
+            let field = match *name {
+                "ambient-plus-80" => "field `environment.ambient_c`",
+                "wire-25um" => "field `wire.af_c`",
+                _ => panic!("{name} refused: {refused:?}"),
+            };
             for e in &refused {
-                assert!(e.contains("field `environment.ambient_c`"), "{name}: {e}");
+                assert!(e.contains(field), "{name}: {e}");
                 assert_eq!(e.trim().lines().count(), 1, "{e}");
             }
-            assert_eq!(*name, "ambient-plus-80", "{name} refused: {refused:?}");
         }
     }
 }

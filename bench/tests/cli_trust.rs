@@ -596,11 +596,12 @@ fn figures_show_every_curve_with_units_legends_outside_and_readable_ticks() {
             }
         }
     }
-    // Fig. 12: 8 runs (2 levels × their allowed widths), each in its own panel, every curve
-    // visible; radius (and the hall sensor's radius) in mm
+    // Fig. 12: 14 runs (2 levels × the default widths their interlocks allow: 11 at 200 mA,
+    // 3 at 400 mA), each in its own panel, every curve visible; radius (and the hall
+    // sensor's radius) in mm
     let fig12 = by_stem("fig12");
     let panels = fig12["panels"].as_array().unwrap();
-    assert_eq!(panels.len(), 8, "{fig12}");
+    assert_eq!(panels.len(), 14, "{fig12}");
     for p in panels {
         assert_eq!(p["y_label"], "radius (mm)");
         let series = p["series"].as_array().unwrap();

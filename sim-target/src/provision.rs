@@ -229,13 +229,16 @@ fn explain(e: ProvisioningError, scene: &Scene, rated: f64, wire_limit: f64) -> 
             "board.provisioning.rated_ambient_c",
             format!("the rated ambient {rated} °C is not below the mesh limit"),
         ),
-        ProvisioningError::FinishAboveLimit => field(
-            "wire.af_c",
+        ProvisioningError::FinishAboveLimit => field("wire.af_c", {
+            let af = scene.wire.as_ref().map_or(f64::NAN, |w| w.af_c);
+            let shift = crate::physics::stress_shift_k(scene);
             format!(
-                "the austenite finish {} °C is above the wire limit {wire_limit} °C: the coil cannot finish contracting below it",
-                scene.wire.as_ref().map_or(f64::NAN, |w| w.af_c)
-            ),
-        ),
+                "the austenite finish under the coil's load, {af} °C + {shift:.0} K \
+                     (Clausius–Clapeyron shift) = {:.0} °C, is above the wire limit \
+                     {wire_limit} °C: the coil cannot finish contracting below it",
+                af + shift
+            )
+        }),
         _ => field("board.provisioning", e.to_string()),
     }
 }

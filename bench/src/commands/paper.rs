@@ -666,6 +666,10 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
         notes.push(sensitivity_note(sens));
     }
+    // before the report, which embeds every figure written so far
+    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
+        write_sensitivity(sens, &ctx.out)?;
+    }
     let report = Report {
         title: "Meshworm: the paper's results on this run".to_string(),
         subtitle: subtitle.clone(),
@@ -673,9 +677,6 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         notes: notes.clone(),
     }
     .write(&ctx.out)?;
-    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
-        write_sensitivity(sens, &ctx.out)?;
-    }
     if ctx.out.is_json() {
         let m = run.model.as_ref();
         let mut v = json!({
