@@ -242,8 +242,9 @@ fn gait_on(
 }
 
 /// Energy per pulse with the coil-geometry resistance (emulator, when the scene has a wire):
-/// the scene's coil is R_M = R′·L in martensite and R_A = R_M·ρ_A/ρ_M in austenite; the
-/// coil-geometry case holds R = R′·L whatever the phase (ρ_A = ρ_M).
+/// the scene's coil is R_A = R′·L in austenite (the table value is the austenite figure) and
+/// R_M = R_A·ρ_M/ρ_A in martensite; the coil-geometry case holds R = R′·L whatever the phase
+/// (ρ_M = ρ_A).
 fn coil_geometry_energy(global: &GlobalArgs, out: &Output) -> Result<Option<CoilGeometryEnergy>> {
     if global.port.is_some() {
         return Ok(None);
@@ -254,10 +255,10 @@ fn coil_geometry_energy(global: &GlobalArgs, out: &Output) -> Result<Option<Coil
     };
     let geometry_ohm = wire.resistance_per_m * wire.length_m;
     let loaded = loaded.overridden(
-        "wire.resistivity_austenite_uohm_cm = wire.resistivity_martensite_uohm_cm",
+        "wire.resistivity_martensite_uohm_cm = wire.resistivity_austenite_uohm_cm",
         |scene| {
             if let Some(wire) = scene.wire.as_mut() {
-                wire.resistivity_austenite_uohm_cm = wire.resistivity_martensite_uohm_cm;
+                wire.resistivity_martensite_uohm_cm = wire.resistivity_austenite_uohm_cm;
             }
         },
     );
@@ -280,11 +281,9 @@ fn scene_resistance(global: &GlobalArgs) -> Option<(f64, f64)> {
         return None;
     }
     let scene = load_scene(global.sim.as_deref(), "paper").ok()?.scene;
-    let wire = scene.wire.as_ref()?;
-    let r_m = wire.resistance_per_m * wire.length_m;
-    Some((
-        r_m,
-        r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm,
+    // R_A = R′·L (the table value is the austenite figure), R_M = R_A·ρ_M/ρ_A: as the physics
+    Some(meshworm_sim::physics::thermal::coil_resistances(
+        scene.wire.as_ref()?,
     ))
 }
 
@@ -820,9 +819,23 @@ fn sensitivity_note(s: &meshworm_sim::sensitivity::Sensitivity) -> String {
         }
     }
     let edges = s.knife_edges();
+    let bands: Vec<String> = meshworm_sim::sensitivity::FIGURES
+        .iter()
+        .filter_map(|fig| {
+            let n = *s.nominal.get(fig)?;
+            let (mut lo, mut hi) = (n, n);
+            for b in s.bands.get(fig)?.values() {
+                for v in [b.low, b.high].into_iter().flatten() {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            Some(format!("{fig} {lo:.3}–{hi:.3} (nominal {n:.3})"))
+        })
+        .collect();
     format!(
         "Sensitivity (each of {} uncertain parameters ±{:.0} % on its own): short-wave speed \
-         {:.2}–{:.2} mm/s around {:.2}; largest elasticity {} = {:.2}; {}.",
+         {:.2}–{:.2} mm/s around {:.2}; largest elasticity {} = {:.2}; {}. Bands: {}.",
         meshworm_sim::sensitivity::UNCERTAIN.len(),
         meshworm_sim::sensitivity::STEP * 100.0,
         lo,
@@ -837,7 +850,8 @@ fn sensitivity_note(s: &meshworm_sim::sensitivity::Sensitivity) -> String {
                 "KNIFE EDGE: {}",
                 edges.iter().map(|k| k.key).collect::<Vec<_>>().join(", ")
             )
-        }
+        },
+        bands.join("; ")
     )
 }
 
