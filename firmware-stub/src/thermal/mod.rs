@@ -61,7 +61,7 @@
 //!
 //! Between two switching edges the drive is constant and `D` is affine on each of its three
 //! pieces (`W + Λ`, the constant `A_f − T_r`, `W`), so (2) is a linear 2×2 system on each
-//! piece, solved in closed form ([`linear`]): each component a sum of two exponentials with at
+//! piece, solved in closed form (the private `linear` module): each component a sum of two exponentials with at
 //! most one interior extremum. The run is split where `W` crosses a piece's end (`W` is not
 //! monotone any more: the node can warm it back); the firmware evaluates it from the last
 //! edge, so the bound is exact in its model however rarely [`poll`](crate::Firmware::poll)
