@@ -352,7 +352,7 @@ fn sharded_fits_merge_to_the_unsharded_result_bit_for_bit() {
 }
 
 #[test]
-#[ignore = "fails since the issue-12 thermal model (note12.md): wire.convection_w_m2k fits to 181 ± 1.4 against the board's 255 (seed 11); not yet diagnosed (suspect: candidate boards provisioned for lower h clip the replayed pulses)"]
+#[ignore = "fails since the issue-12 thermal model (note12.md): wire.convection_w_m2k fits to 181 ± 1.4 against the board's 255 (seed 11); the fit ends with channel 0 hall residuals of 2.2 mm max (a whole pulse): likely a pulse the recorded board (provisioned for h 255) ran and a candidate board (provisioned for its own h) refuses or clips; replay should provision as recorded"]
 fn round_trip_over_the_pty_recovers_the_changed_parameters() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
