@@ -9,12 +9,15 @@
 //! * [`fit`]: fit scene parameters to recordings (Levenberg–Marquardt);
 //! * [`timing`]: the part of a fit's uncertainty owed to estimated request times;
 //! * [`shard`]: split many model runs over a batch engine and merge the results;
-//! * [`track`]: marker-track CSV import.
+//! * [`track`]: marker-track CSV import;
+//! * [`accuracy`]: the integrators' work-precision report ([`peer`]: diffsol on the same ODE).
 
+pub mod accuracy;
 pub mod clock_map;
 pub mod covariance;
 pub mod fit;
 pub mod num;
+pub mod peer;
 pub mod replay;
 pub mod residuals;
 pub mod scene_keys;

@@ -15,6 +15,21 @@ fn level_color(level: usize) -> (u8, u8, u8) {
     BASES[level % BASES.len()]
 }
 
+/// Colour of the `i`-th method of a work-precision panel (seven distinct ones: the report's
+/// six methods and the production row).
+fn method_color(i: usize) -> (u8, u8, u8) {
+    const METHODS: [(u8, u8, u8); 7] = [
+        (31, 90, 180),
+        (214, 39, 40),
+        (44, 140, 44),
+        (148, 103, 189),
+        (255, 127, 14),
+        (23, 190, 207),
+        (90, 90, 90),
+    ];
+    METHODS[i % METHODS.len()]
+}
+
 /// Colour of the hall-sensor estimate beside the ground truth.
 const SENSOR: (u8, u8, u8) = (255, 150, 30);
 /// Colour of reference lines (targets, optimum).
@@ -234,15 +249,16 @@ pub fn fig19(outcome: &CalibrationOutcome) -> Figure {
     ])
 }
 
-/// One work-precision point: error, wall time, step (s).
-pub type WorkPoint = (f64, f64, f64);
+/// One work-precision point: error, wall time, its label ("rtol 1e-6", "h 10 µs").
+pub type WorkPoint = (f64, f64, String);
 
 /// A scene's work-precision points: its name and, per method, the method's name and points.
 pub type SceneWork = (String, Vec<(String, Vec<WorkPoint>)>);
 
 /// The work-precision diagram: one log-log panel per scene, error (x) against wall time (y),
-/// one series per method, each point labelled with its step size, joined in order of error
-/// (so the curve never folds back); methods without a stable run are named in the title.
+/// one series per method, each point labelled with its tolerance or step, joined in order of
+/// error (so the curve never folds back); methods without a successful run are named in the
+/// title.
 pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
     let mut panels = Vec::new();
     for (scene, methods) in scenes {
@@ -253,7 +269,7 @@ pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
             .collect();
         let mut title = format!("Work-precision, scene `{scene}` ({cpu})");
         if !missing.is_empty() {
-            title.push_str(&format!(" — no stable run: {}", missing.join(", ")));
+            title.push_str(&format!(" — no successful run: {}", missing.join(", ")));
         }
         let mut chart = Chart {
             log_log: true,
@@ -262,13 +278,10 @@ pub fn work_precision(scenes: &[SceneWork], cpu: &str) -> Figure {
         for (i, (method, points)) in methods.iter().enumerate() {
             let mut pts = points.clone();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let labels = pts
-                .iter()
-                .map(|p| format!("{} ms", axis_label(p.2 * 1000.0)))
-                .collect();
+            let labels = pts.iter().map(|p| p.2.clone()).collect();
             chart = chart.with(
                 Series::marked(method.clone(), pts.iter().map(|p| (p.0, p.1)).collect())
-                    .colored(level_color(i))
+                    .colored(method_color(i))
                     .labelled(labels),
             );
         }

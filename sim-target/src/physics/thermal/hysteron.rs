@@ -30,6 +30,16 @@ pub enum Direction {
     Cooling,
 }
 
+impl Direction {
+    /// The other direction.
+    pub fn reversed(self) -> Direction {
+        match self {
+            Direction::Heating => Direction::Cooling,
+            Direction::Cooling => Direction::Heating,
+        }
+    }
+}
+
 /// Transformation temperatures, branch shape and stress shift.
 #[derive(Debug, Clone, Copy)]
 pub struct Hysteron {
@@ -147,17 +157,6 @@ impl Hysteron {
         t - self.shift_k * (1.0 - xi)
     }
 
-    /// The temperature interval in which a fraction at `xi` on a branch of `direction` can
-    /// change (cosine shape): heating `(A_s + S·(1 − ξ), A_f + S)`, cooling
-    /// `(M_f, M_s + S·(1 − ξ))`.
-    pub(super) fn active_band(&self, direction: Direction, xi: f64) -> (f64, f64) {
-        let load = self.shift_k * (1.0 - xi.clamp(0.0, 1.0));
-        match direction {
-            Direction::Heating => (self.a_s + load, self.a_f + self.shift_k),
-            Direction::Cooling => (self.m_f, self.m_s + load),
-        }
-    }
-
     /// The highest temperature at which the wire can still hold martensite (°C): `A_f + S`.
     pub fn finish_temperature_c(&self) -> f64 {
         self.a_f + self.shift_k
@@ -196,11 +195,6 @@ impl Branch {
             norm,
             extreme_c: t_r,
         }
-    }
-
-    /// Whether the reversal lies beyond the end of the band (the branch follows the major loop).
-    pub(super) fn past_band(&self) -> bool {
-        self.norm < NORM_FLOOR
     }
 
     /// The branch function at shifted temperature `u`: the martensite fraction it prescribes,

@@ -1,6 +1,7 @@
 //! Supply, Joule heating, the coil's heat flow (wire and mesh node) and the hysteretic phase
-//! fraction: the **model** (parameters, state, right-hand sides). The stepping that integrates
-//! it lives in `step.rs`, the exact linear flow in [`flow`], the hysteron in [`hysteron`].
+//! fraction: the **model** (parameters, state). Its right-hand sides, as the ODEs the
+//! integrators of [`crate::numerics`] step ([`crate::physics::coil`]), are in [`ode`], the
+//! hysteron in [`hysteron`], the peaks and limit passages in `book.rs`.
 //!
 //! Per segment (one coil), with `x = T − Tₐ` the wire's and `y = Tₘ − Tₐ` the mesh node's
 //! excess temperature:
@@ -37,14 +38,16 @@
 //! extra heat capacity `−m·L·∂ξ/∂T`; with `rate` kinetics ξ is a state relaxing to the branch
 //! value with rate k (stiff).
 
-pub mod flow;
+mod book;
 pub mod hysteron;
-mod step;
+pub mod ode;
 
+pub(crate) use book::Track1;
 pub use hysteron::{Branch, Direction};
+pub use ode::{AlgebraicOde, RateOde};
 
+use super::coil::Track;
 use crate::scene::{MeshThermalSpec, PhaseKinetics, PhaseSpec, SupplySpec, WireSpec};
-use flow::Conductances;
 use hysteron::Hysteron;
 
 /// The mesh node under one coil: the polyester the wire conducts into.
@@ -132,6 +135,8 @@ pub struct CoilState {
     pub wire_damage: Option<Exceedance>,
     /// When and how far the mesh passed [`WireModel::glass_transition_c`], if it did.
     pub mesh_damage: Option<Exceedance>,
+    /// The integrator's memory (committed time, step proposal, the step running ahead).
+    pub track: Track,
 }
 
 /// A temperature that passed its limit: when it first did, and its highest value so far.
@@ -145,13 +150,6 @@ pub struct Exceedance {
     pub peak_c: f64,
     /// When it was reached (s).
     pub peak_time_s: f64,
-}
-
-/// Thermal step failure.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NonFinite {
-    /// Time at which it happened (s).
-    pub time_s: f64,
 }
 
 /// Resistance of a coil in (martensite, austenite) (Ω): `R_A = R′·length` (the table value is
@@ -214,21 +212,6 @@ impl WireModel {
             kinetics: phase.map(|p| p.kinetics),
             rate_per_s: phase.map(|p| p.rate_per_s).unwrap_or(0.0),
             dead_band_k: phase.map(|p| p.dead_band_k).unwrap_or(0.0),
-        }
-    }
-
-    /// The linear heat-flow coefficients (see [`flow`]).
-    pub fn conductances(&self) -> Conductances {
-        let (contact, mesh_capacity, mesh_air) = match self.mesh {
-            Some(m) => (m.contact_w_k, m.heat_capacity_j_k, m.conductance_w_k),
-            None => (0.0, 0.0, 0.0),
-        };
-        Conductances {
-            wire_capacity: self.heat_capacity_j_k,
-            wire_air: self.conductance_w_k,
-            contact,
-            mesh_capacity,
-            mesh_air,
         }
     }
 
@@ -322,82 +305,21 @@ impl WireModel {
             duty: 0.0,
             wire_damage: None,
             mesh_damage: None,
+            track: Track::default(),
         }
-    }
-
-    /// RHS of the algebraic model at wire `t` with the node at `tm`:
-    /// `(F = dT/dt, J = ∂F/∂T, P, ∂P/∂T)`.
-    pub(super) fn rhs_algebraic(
-        &self,
-        branch: &Branch,
-        t: f64,
-        tm: f64,
-        duty: f64,
-        with_jacobian: bool,
-    ) -> (f64, f64, f64, f64) {
-        let (xi, xi_t, xi_tt) = if self.kinetics.is_some() {
-            let x = branch.xi(&self.hysteron, t);
-            (x.v, x.d1, x.d2)
-        } else {
-            (1.0, 0.0, 0.0)
-        };
-        let r = self.resistance(xi);
-        let (p, dp_dr) = self.power(duty, r);
-        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
-        let n = p - self.losses(t, tm);
-        let cap = self.heat_capacity_j_k - self.latent_j * xi_t;
-        let f = n / cap;
-        if !with_jacobian {
-            return (f, 0.0, p, 0.0);
-        }
-        let p_t = dp_dr * r_xi * xi_t;
-        let n_t = p_t - self.loss_slope();
-        let cap_t = -self.latent_j * xi_tt;
-        let j = (n_t * cap - n * cap_t) / (cap * cap);
-        (f, j, p, p_t)
-    }
-
-    /// RHS of the rate model at wire `t`, fraction `xi`, node `tm`: (dT/dt, dξ/dt), Jacobian
-    /// in (T, ξ), P and dP/dξ.
-    pub(super) fn rhs_rate(
-        &self,
-        branch: &Branch,
-        t: f64,
-        xi: f64,
-        tm: f64,
-        duty: f64,
-    ) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
-        let (eq, eq_t, eq_xi) = branch.target(&self.hysteron, t, xi.clamp(0.0, 1.0));
-        let k = self.rate_per_s;
-        let dxi = -k * (xi - eq);
-        let r = self.resistance(xi.clamp(0.0, 1.0));
-        let (p, dp_dr) = self.power(duty, r);
-        let r_xi = self.resistance_martensite_ohm - self.resistance_austenite_ohm;
-        let p_xi = dp_dr * r_xi;
-        let c = self.heat_capacity_j_k;
-        let dt = (p - self.losses(t, tm) + self.latent_j * dxi) / c;
-        let j = [
-            [
-                (-self.loss_slope() + self.latent_j * k * eq_t) / c,
-                (p_xi - self.latent_j * k * (1.0 - eq_xi)) / c,
-            ],
-            [k * eq_t, -k * (1.0 - eq_xi)],
-        ];
-        ([dt, dxi], j, p, p_xi)
     }
 
     /// Branch decision (an event at a step boundary, never inside the derivative): the branch
     /// follows the sign of the external heat balance `N = P − losses` (the sign of dT/dt in
     /// the algebraic model), reversing at the current state only when `N` opposes the branch
     /// by more than the dead band `G_a·dead_band_k` (a temperature dead band about the
-    /// equilibrium temperature).
-    pub(super) fn update_branch(&self, s: &mut CoilState, duty: f64) {
+    /// equilibrium temperature). Returns whether it reversed.
+    pub fn update_branch(&self, s: &mut CoilState, duty: f64) -> bool {
         if self.kinetics.is_none() {
-            return;
+            return false;
         }
         let t = s.temperature_c;
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let n = p - self.losses(t, s.mesh_temperature_c);
+        let n = self.heat_balance(t, s.mesh_temperature_c, s.xi, duty);
         let band = self.conductance_w_k * self.dead_band_k;
         let dir = s.branch.direction;
         let reverse = match dir {
@@ -405,37 +327,61 @@ impl WireModel {
             Direction::Cooling => n > band,
         };
         if reverse {
-            let new_dir = match dir {
-                Direction::Heating => Direction::Cooling,
-                Direction::Cooling => Direction::Heating,
-            };
-            s.branch = Branch::new(&self.hysteron, new_dir, t, s.xi);
-            if self.kinetics == Some(PhaseKinetics::Algebraic) {
-                // Keep ξ exactly continuous.
-                s.xi = s.branch.xi(&self.hysteron, t).v;
-            }
+            self.rebranch(s, dir.reversed());
         } else {
             match dir {
                 Direction::Heating => s.branch.extreme_c = s.branch.extreme_c.max(t),
                 Direction::Cooling => s.branch.extreme_c = s.branch.extreme_c.min(t),
             }
         }
+        reverse
     }
 
-    /// Estimated |dξ/dt| now along the branch (the slow manifold for rate kinetics): used to
-    /// limit the outer (mechanics) step.
-    pub fn fraction_rate(&self, s: &CoilState, duty: f64) -> f64 {
-        if self.kinetics.is_none() {
-            return 0.0;
+    /// Starts a new branch in direction `dir` at the coil's current state (ξ kept exactly
+    /// continuous).
+    pub(crate) fn rebranch(&self, s: &mut CoilState, dir: Direction) {
+        let t = s.temperature_c;
+        s.branch = Branch::new(&self.hysteron, dir, t, s.xi);
+        if self.kinetics == Some(PhaseKinetics::Algebraic) {
+            s.xi = s.branch.xi(&self.hysteron, t).v;
         }
-        let x = s.branch.xi(&self.hysteron, s.temperature_c);
-        if x.d1 == 0.0 {
-            return 0.0;
+    }
+
+    /// Dimension of the coil's ODE (2: T and Tₘ; 3: T, Tₘ and ξ with rate kinetics).
+    pub fn dimension(&self) -> usize {
+        if self.kinetics == Some(PhaseKinetics::Rate) {
+            3
+        } else {
+            2
         }
-        let (p, _) = self.power(duty, self.resistance(s.xi));
-        let n = p - self.losses(s.temperature_c, s.mesh_temperature_c);
-        let cap = self.heat_capacity_j_k - self.latent_j * x.d1;
-        (x.d1 * n / cap).abs()
+    }
+
+    /// The coil's ODE state `[T, Tₘ, ξ]` (ξ unused by the algebraic model).
+    pub fn state_of(s: &CoilState) -> [f64; 3] {
+        [s.temperature_c, s.mesh_temperature_c, s.xi]
+    }
+
+    /// Writes an ODE state back into the coil (ξ from the branch for algebraic kinetics).
+    pub fn set_state(&self, s: &mut CoilState, y: &[f64; 3]) {
+        s.temperature_c = y[0];
+        s.mesh_temperature_c = y[1];
+        match self.kinetics {
+            Some(PhaseKinetics::Rate) => s.xi = y[2].clamp(0.0, 1.0),
+            Some(PhaseKinetics::Algebraic) => s.xi = s.branch.xi(&self.hysteron, y[0]).v,
+            None => {}
+        }
+    }
+
+    /// ξ and dξ/dt of a state `y` with derivative `f` (for interpolating the fraction).
+    pub fn fraction_and_rate(&self, branch: &Branch, y: &[f64; 3], f: &[f64; 3]) -> (f64, f64) {
+        match self.kinetics {
+            Some(PhaseKinetics::Rate) => (y[2].clamp(0.0, 1.0), f[2]),
+            Some(PhaseKinetics::Algebraic) => {
+                let x = branch.xi(&self.hysteron, y[0]);
+                (x.v, x.d1 * f[0])
+            }
+            None => (1.0, 0.0),
+        }
     }
 
     /// Current (RMS over PWM) and power now, for the truth snapshot.

@@ -8,19 +8,20 @@
 
 use std::time::Instant;
 
-use anyhow::{Context as _, Result};
-use meshworm_protocol::{Direction, Duty, Gait};
+use anyhow::Result;
 use serde_json::json;
 
+mod measure;
+mod sensitivity;
+
 use super::Context;
-use super::calibrate::{CalibrationOutcome, CalibrationPlan, run_calibration};
-use super::gait::{GaitRun, GaitSpec, finite, run_gait};
-use super::sweep::{SweepResult, run_sweep};
-use crate::cli::{GlobalArgs, PaperArgs, SweepArgs};
+use super::gait::finite;
+use crate::cli::PaperArgs;
+use crate::output::Table;
 use crate::output::report::Report;
 use crate::output::table::{num, rel_diff};
-use crate::output::{Output, Table};
-use crate::target::{Target, load_scene};
+use measure::{measure, trips};
+use sensitivity::{sensitivity_json, sensitivity_note, write_sensitivity};
 
 /// The paper's reported values (Seok et al., §IV–V, Figs. 12, 14–19): the reference column.
 pub mod reference {
@@ -93,272 +94,6 @@ const FIGURE_KEYS: &[&str] = &[
     "interlock_trips_short_wave",
     "interlock_trips_long_wave",
 ];
-
-/// Everything the paper command measured.
-#[derive(Debug)]
-struct PaperRun {
-    short: GaitRun,
-    long: GaitRun,
-    sweep: SweepResult,
-    calibration: CalibrationOutcome,
-    coil_geometry: Option<CoilGeometryEnergy>,
-    scene_resistance_ohm: Option<(f64, f64)>,
-    model: Option<ModelFigures>,
-}
-
-/// Figures measured on the emulator only, through the firmware, from the ground truth.
-#[derive(Debug)]
-struct ModelFigures {
-    /// One 400 mA × 200 ms pulse on the segment bench.
-    pulse: meshworm_sim::fitting::PulseResponse,
-    /// Short and long wave, as `meshworm_sim::fitting` measures them (slip, anchors).
-    short: meshworm_sim::fitting::GaitMeasurement,
-    long: meshworm_sim::fitting::GaitMeasurement,
-    /// ±20 % on each uncertain parameter, unless `--no-sensitivity`.
-    sensitivity: Option<meshworm_sim::sensitivity::Sensitivity>,
-}
-
-/// The emulator-only figures: recovery after one pulse, slip and anchors of both waves, and
-/// the sensitivity study.
-fn model_figures(
-    global: &GlobalArgs,
-    cycles: u16,
-    with_sensitivity: bool,
-) -> Result<Option<ModelFigures>> {
-    use meshworm_sim::fitting::{RECOVERY_PULSE_MS, measure_gait, measure_pulse, paper_gait};
-    if global.port.is_some() {
-        return Ok(None);
-    }
-    let paper = load_scene(global.sim.as_deref(), "paper")?.scene;
-    let bench = load_scene(
-        Some(global.sim.as_deref().unwrap_or("segment-bench")),
-        "segment-bench",
-    )?
-    .scene;
-    let settle = (cycles / 4).clamp(1, 2);
-    let seed = global.seed;
-    let short = measure_gait(&paper, paper_gait(1, cycles), settle, seed)
-        .context("short wave (model figures)")?;
-    let long = measure_gait(&paper, paper_gait(2, cycles), settle, seed)
-        .context("long wave (model figures)")?;
-    let pulse = measure_pulse(
-        &bench,
-        RECOVERY_PULSE_MS,
-        Duty::FULL,
-        std::time::Duration::from_secs(8),
-        seed,
-    )
-    .context("recovery pulse")?;
-    let sensitivity = if with_sensitivity {
-        let options = meshworm_sim::sensitivity::Options {
-            seed,
-            ..Default::default()
-        };
-        Some(
-            meshworm_sim::sensitivity::sensitivity(
-                &paper,
-                &bench,
-                meshworm_sim::sensitivity::UNCERTAIN,
-                &options,
-            )
-            .context("sensitivity study")?,
-        )
-    } else {
-        None
-    };
-    Ok(Some(ModelFigures {
-        pulse,
-        short,
-        long,
-        sensitivity,
-    }))
-}
-
-/// The energy of one gait pulse on a copy of the scene whose coil resistance is the one of the
-/// coil geometry (wire length × resistance per metre).
-#[derive(Debug, Clone, Copy)]
-struct CoilGeometryEnergy {
-    resistance_ohm: f64,
-    energy_per_pulse_j: f64,
-}
-
-fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpec {
-    GaitSpec {
-        gait: Gait {
-            waves: 1,
-            wave_length,
-            segments,
-            period_ms: reference::PERIOD_MS,
-            pulse_ms: reference::PULSE_MS,
-            duty: Duty::FULL,
-            direction: Direction::Forward,
-            cycles: Some(cycles),
-        },
-        settle_cycles: (cycles / 4).clamp(1, 2),
-        telemetry_ms: 20,
-        label: label.to_string(),
-    }
-}
-
-/// Interlock trips (heat budget, max on-time …) during a gait.
-fn trips(run: &GaitRun) -> usize {
-    run.events
-        .iter()
-        .filter(|e| matches!(e, meshworm_driver::Event::SafetyTrip(_)))
-        .count()
-}
-
-fn segments_of(target: &Target) -> Result<u8> {
-    let n = target
-        .scene()
-        .map(|s| s.segments())
-        .unwrap_or(5)
-        .min(usize::from(target.info().channels));
-    u8::try_from(n).context("more than 255 segments")
-}
-
-/// A gait on a fresh emulator (or on the board).
-fn gait_on(
-    global: &GlobalArgs,
-    board: Option<&Target>,
-    wave_length: u8,
-    cycles: u16,
-    label: &str,
-    out: &Output,
-) -> Result<GaitRun> {
-    match board {
-        Some(target) => {
-            let spec = gait_spec(segments_of(target)?, wave_length, cycles, label);
-            let run = run_gait(target, &spec, out, label);
-            target.safe_off();
-            run
-        }
-        None => {
-            let target = Target::open(global, "paper")?;
-            let spec = gait_spec(segments_of(&target)?, wave_length, cycles, label);
-            run_gait(&target, &spec, out, label)
-        }
-    }
-}
-
-/// Energy per pulse with the coil-geometry resistance (emulator, when the scene has a wire):
-/// the scene's coil is R_A = R′·L in austenite (the table value is the austenite figure) and
-/// R_M = R_A·ρ_M/ρ_A in martensite; the coil-geometry case holds R = R′·L whatever the phase
-/// (ρ_M = ρ_A).
-fn coil_geometry_energy(global: &GlobalArgs, out: &Output) -> Result<Option<CoilGeometryEnergy>> {
-    if global.port.is_some() {
-        return Ok(None);
-    }
-    let loaded = load_scene(global.sim.as_deref(), "paper")?;
-    let Some(wire) = loaded.scene.wire.as_ref() else {
-        return Ok(None);
-    };
-    let geometry_ohm = wire.resistance_per_m * wire.length_m;
-    let loaded = loaded.overridden(
-        "wire.resistivity_martensite_uohm_cm = wire.resistivity_austenite_uohm_cm",
-        |scene| {
-            if let Some(wire) = scene.wire.as_mut() {
-                wire.resistivity_martensite_uohm_cm = wire.resistivity_austenite_uohm_cm;
-            }
-        },
-    );
-    let target = Target::emulator(loaded, global.seed)?;
-    let spec = gait_spec(segments_of(&target)?, 1, 1, "coil-geometry");
-    let spec = GaitSpec {
-        settle_cycles: 0,
-        ..spec
-    };
-    let run = run_gait(&target, &spec, out, "coil-geometry R")?;
-    Ok(Some(CoilGeometryEnergy {
-        resistance_ohm: geometry_ohm,
-        energy_per_pulse_j: run.summary().energy_per_pulse_j,
-    }))
-}
-
-/// The scene's coil resistance in martensite and in austenite (Ω).
-fn scene_resistance(global: &GlobalArgs) -> Option<(f64, f64)> {
-    if global.port.is_some() {
-        return None;
-    }
-    let scene = load_scene(global.sim.as_deref(), "paper").ok()?.scene;
-    // R_A = R′·L (the table value is the austenite figure), R_M = R_A·ρ_M/ρ_A: as the physics
-    Some(meshworm_sim::physics::thermal::coil_resistances(
-        scene.wire.as_ref()?,
-    ))
-}
-
-fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
-    let global = &ctx.global;
-    let out = &ctx.out;
-    let sweep_args = SweepArgs {
-        currents_ma: reference::FIG12_CURRENTS_MA.to_vec(),
-        pulses_ms: Vec::new(),
-        channel: 0,
-        target_fraction: 0.9,
-        record_ms: 4000,
-        full_scale_ma: args.full_scale_ma,
-    };
-    // Fig. 12 and Fig. 19 run on a single segment: the segment-bench scene, unless --sim chose
-    // a scene (then everything runs on it).
-    let bench_global = GlobalArgs {
-        sim: global
-            .sim
-            .clone()
-            .or_else(|| Some("segment-bench".to_string())),
-        ..global.clone()
-    };
-    let plan = CalibrationPlan {
-        channel: 0,
-        start_ms: None,
-        iterations: args.iterations,
-        duty: args.calibration_duty,
-        t_max_ms: None,
-    };
-    if global.port.is_some() {
-        // One board: everything in turn.
-        let board = Target::open(global, "paper")?;
-        let short = gait_on(global, Some(&board), 1, args.cycles, "short-wave", out)?;
-        let long = gait_on(global, Some(&board), 2, args.cycles, "long-wave", out)?;
-        drop(board);
-        let sweep = run_sweep(global, &sweep_args, out)?;
-        let target = Target::open(global, "paper")?;
-        let calibration = run_calibration(&target, &plan, out)?;
-        return Ok(PaperRun {
-            short,
-            long,
-            sweep,
-            calibration,
-            coil_geometry: None,
-            scene_resistance_ohm: None,
-            model: None,
-        });
-    }
-    // The emulator: independent experiments on fresh boards, two at a time.
-    std::thread::scope(|scope| {
-        let long = scope.spawn(|| -> Result<(GaitRun, CalibrationOutcome)> {
-            let long = gait_on(global, None, 2, args.cycles, "long-wave", out)?;
-            let target = Target::open(&bench_global, "segment-bench")?;
-            let calibration = run_calibration(&target, &plan, out)?;
-            Ok((long, calibration))
-        });
-        let short = gait_on(global, None, 1, args.cycles, "short-wave", out)?;
-        let sweep = run_sweep(&bench_global, &sweep_args, out)?;
-        let coil_geometry = coil_geometry_energy(global, out)?;
-        let model = model_figures(global, args.cycles, !args.no_sensitivity)?;
-        let (long, calibration) = long
-            .join()
-            .map_err(|_| anyhow::anyhow!("the long-wave experiment failed"))??;
-        Ok(PaperRun {
-            short,
-            long,
-            sweep,
-            calibration,
-            coil_geometry,
-            scene_resistance_ohm: scene_resistance(global),
-            model,
-        })
-    })
-}
 
 /// Runs `paper`.
 pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
@@ -505,7 +240,15 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             format!(
                 "{} ({})",
                 num(long.speed_measured_mm_s, 2),
-                if long_slower { "below" } else { "NOT below" }
+                // The paper's robot walked forward in this mode: a speed ≤ 0 is a miss, not
+                // "below the short wave".
+                if long.speed_measured_mm_s <= 0.0 {
+                    "does NOT walk forward"
+                } else if long_slower {
+                    "below"
+                } else {
+                    "NOT below"
+                }
             )
         } else {
             tracked(f64::NAN, 2)
@@ -743,166 +486,5 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     ctx.out.say_written();
     ctx.out
         .say(format!("run time {:.1} s", started.elapsed().as_secs_f64()));
-    Ok(())
-}
-
-/// `sensitivity` of `paper --json`: figure → parameter → `[low, high]` (the figure with the
-/// parameter at −20 % and +20 %), with the nominal, the elasticities and the no-knife-edge
-/// verdict.
-fn sensitivity_json(s: &meshworm_sim::sensitivity::Sensitivity) -> serde_json::Value {
-    let mut bands = serde_json::Map::new();
-    let mut elasticities = serde_json::Map::new();
-    for (fig, by_param) in &s.bands {
-        let mut b = serde_json::Map::new();
-        let mut e = serde_json::Map::new();
-        for (key, band) in by_param {
-            b.insert(
-                (*key).to_string(),
-                json!([band.low.map(finite), band.high.map(finite)]),
-            );
-            e.insert((*key).to_string(), json!(band.elasticity.map(finite)));
-        }
-        bands.insert((*fig).to_string(), serde_json::Value::Object(b));
-        elasticities.insert((*fig).to_string(), serde_json::Value::Object(e));
-    }
-    let mut out = serde_json::Value::Object(bands);
-    out["nominal"] = json!(
-        s.nominal
-            .iter()
-            .map(|(k, v)| ((*k).to_string(), json!(finite(*v))))
-            .collect::<serde_json::Map<_, _>>()
-    );
-    out["elasticities"] = serde_json::Value::Object(elasticities);
-    out["step"] = json!(meshworm_sim::sensitivity::STEP);
-    out["parameters"] = json!(
-        meshworm_sim::sensitivity::UNCERTAIN
-            .iter()
-            .map(|p| json!({"key": p.key, "source": p.source}))
-            .collect::<Vec<_>>()
-    );
-    out["knife_edges"] = json!(
-        s.knife_edges()
-            .iter()
-            .map(|k| json!({"key": k.key, "speeds_mm_s": [k.speeds.0, k.speeds.1], "nominal_mm_s": k.nominal}))
-            .collect::<Vec<_>>()
-    );
-    out["interlock_trips"] = json!(
-        s.trips
-            .iter()
-            .map(|(k, end, n)| json!({"key": k, "end": end, "trips": n}))
-            .collect::<Vec<_>>()
-    );
-    out
-}
-
-/// One line on the sensitivity study: the widest band of the short-wave speed and the knife
-/// edges, if any.
-fn sensitivity_note(s: &meshworm_sim::sensitivity::Sensitivity) -> String {
-    let nominal = s
-        .nominal
-        .get("speed_measured_mm_s")
-        .copied()
-        .unwrap_or(f64::NAN);
-    let (mut lo, mut hi) = (nominal, nominal);
-    let mut widest = ("", 0.0_f64);
-    if let Some(bands) = s.bands.get("speed_measured_mm_s") {
-        for (key, b) in bands {
-            for v in [b.low, b.high].into_iter().flatten() {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-            if let Some(e) = b.elasticity
-                && e.abs() > widest.1.abs()
-            {
-                widest = (key, e);
-            }
-        }
-    }
-    let edges = s.knife_edges();
-    let bands: Vec<String> = meshworm_sim::sensitivity::FIGURES
-        .iter()
-        .filter_map(|fig| {
-            let n = *s.nominal.get(fig)?;
-            let (mut lo, mut hi) = (n, n);
-            for b in s.bands.get(fig)?.values() {
-                for v in [b.low, b.high].into_iter().flatten() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-            }
-            Some(format!("{fig} {lo:.3}–{hi:.3} (nominal {n:.3})"))
-        })
-        .collect();
-    format!(
-        "Sensitivity (each of {} uncertain parameters ±{:.0} % on its own): short-wave speed \
-         {:.2}–{:.2} mm/s around {:.2}; largest elasticity {} = {:.2}; {}. Bands: {}.",
-        meshworm_sim::sensitivity::UNCERTAIN.len(),
-        meshworm_sim::sensitivity::STEP * 100.0,
-        lo,
-        hi,
-        nominal,
-        widest.0,
-        widest.1,
-        if edges.is_empty() {
-            "no knife edge (none stops the worm or moves its speed by more than 2×)".to_string()
-        } else {
-            format!(
-                "KNIFE EDGE: {}",
-                edges.iter().map(|k| k.key).collect::<Vec<_>>().join(", ")
-            )
-        },
-        bands.join("; ")
-    )
-}
-
-/// The sensitivity as a CSV (figure, parameter, low, nominal, high, elasticity) and a plot of
-/// the short-wave speed's elasticities.
-fn write_sensitivity(s: &meshworm_sim::sensitivity::Sensitivity, out: &Output) -> Result<()> {
-    let mut csv = crate::output::Csv::new(&[
-        "figure",
-        "parameter",
-        "low_minus_20pct",
-        "nominal",
-        "high_plus_20pct",
-        "elasticity",
-    ]);
-    let text = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
-    for (fig, bands) in &s.bands {
-        for (key, b) in bands {
-            csv.push_text(&[
-                (*fig).to_string(),
-                (*key).to_string(),
-                text(b.low),
-                text(s.nominal.get(fig).copied()),
-                text(b.high),
-                text(b.elasticity),
-            ]);
-        }
-    }
-    out.csv("sensitivity", &csv)?;
-    let keys: Vec<&str> = meshworm_sim::sensitivity::UNCERTAIN
-        .iter()
-        .map(|p| p.key)
-        .collect();
-    let mut chart = crate::output::plot::Chart::new(
-        "Sensitivity: elasticity d ln(figure) / d ln(parameter), each parameter ±20 % alone",
-        "uncertain parameter (index in the labels)",
-        "elasticity (1)",
-    );
-    for fig in ["speed_measured_mm_s", "speed_long_wave_mm_s", "recovery_s"] {
-        let Some(bands) = s.bands.get(fig) else {
-            continue;
-        };
-        let (points, labels): (Vec<(f64, f64)>, Vec<String>) = keys
-            .iter()
-            .enumerate()
-            .filter_map(|(i, k)| {
-                let e = bands.get(k)?.elasticity?;
-                Some((((i + 1) as f64, e), format!("{}", i + 1)))
-            })
-            .unzip();
-        chart = chart.with(crate::output::plot::Series::marked(fig, points).labelled(labels));
-    }
-    out.plot("sensitivity", &[chart])?;
     Ok(())
 }
