@@ -11,8 +11,10 @@ fn drive_for(scene: &Scene) -> GaitSchedule {
     match scene.name.as_str() {
         "pulse-1ms" => GaitSchedule::short_wave(n, 0.5, 0.001),
         "drive-2a" => GaitSchedule::short_wave(n, 2.5, 0.02),
-        // One segment at a time, each recovered before the next (slot 2.5 s).
-        "max-contraction" => GaitSchedule::short_wave(n, 12.5, 0.2),
+        // One segment at a time, each recovered before the next (slot 2.5 s). 300 ms pulses:
+        // the strong coils hold a Clausius–Clapeyron shift of 47 K (A_f + S ≈ 125 °C), which a
+        // 200 ms pulse does not reach (87 °C, ξ ≥ 0.67); 300 ms reaches 111 °C and ξ 0.22.
+        "max-contraction" => GaitSchedule::short_wave(n, 12.5, 0.3),
         "worm-100" => GaitSchedule::short_wave(n, 2.5, 0.2),
         _ => GaitSchedule::short_wave(n, 2.5, 0.2),
     }
@@ -133,7 +135,6 @@ fn pwm_switched() {
     check_scene("pwm-switched", STEPS, 6.0);
 }
 #[test]
-#[ignore = "fails (issue 12 physics, note12.md): closest approach 7.4 % of b (limit 5 %) with the corrected thermal model"]
 fn max_contraction_approaches_the_fibre_length() {
     let scene = Scene::builtin("max-contraction").unwrap();
     let mut world = World::new(&scene, 1).unwrap();
