@@ -352,7 +352,7 @@ fn sharded_fits_merge_to_the_unsharded_result_bit_for_bit() {
 }
 
 #[test]
-#[ignore = "fails since the issue-12 thermal model (note12.md): wire.convection_w_m2k fits to 181 ± 1.4 against the board's 255 (seed 11); the fit ends with channel 0 hall residuals of 2.2 mm max (a whole pulse): likely a pulse the recorded board (provisioned for h 255) ran and a candidate board (provisioned for its own h) refuses or clips; replay should provision as recorded"]
+#[ignore = "fails since the issue-12 physics (note12_port.md): after the merge with issue 14 the pulses + gait fit recovers all three changed parameters (h 255.12 ± 0.21 vs 255.3, braid_turns 0.75347 ± 0.00025 vs 0.753825, radial stiffness 260.77 ± 0.24 vs 261; < 1.5 SE, seed 11), but the held-out part misses: a fit on the pulses alone replays the gait at 3.33 hall counts RMS against 3.42 with the paper scene (ratio 0.97, needs < 1/3); the 3.3 counts left are well above the 0.5-count hall noise: not investigated"]
 fn round_trip_over_the_pty_recovers_the_changed_parameters() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
