@@ -197,7 +197,7 @@ pub struct Truth {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DamagedPart {
-    /// The NiTi wire passed [`thermal::WireModel::max_temperature_c`].
+    /// The NiTi wire passed [`super::thermal::WireModel::max_temperature_c`].
     Wire,
     /// The mesh at the coil passed its glass transition.
     Mesh,

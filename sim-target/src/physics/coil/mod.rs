@@ -20,9 +20,9 @@
 //! The board's other calls (every 10 ms of an idle wait, every frame) are *not* step ends: the
 //! default method's accepted step may run ahead of the world's time (its drive is known to
 //! hold until the next switch), and the state at the world's time is read from it by taking
-//! the same step, shortened, from the committed state ([`WireModel::view`]) — the method's own
+//! the same step, shortened, from the committed state ([`crate::physics::thermal::WireModel::view`]) — the method's own
 //! solution, not an interpolation. If the drive then changes before the step's end, the step
-//! is taken again up to the switch ([`WireModel::switch`]). The controller's proposal carries
+//! is taken again up to the switch ([`crate::physics::thermal::WireModel::switch`]). The controller's proposal carries
 //! across calls and switches.
 //!
 //! The fixed-step methods step `max_step_s` at a time (exponential Euler optionally limited
