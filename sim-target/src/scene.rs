@@ -402,8 +402,16 @@ pub struct TendonSpec {
 pub struct GroundSpec {
     /// Weight of the robot resting on the ground (N).
     pub body_weight_n: f64,
-    /// Contact stiffness of one segment's mesh against the ground (N/m of radial overlap).
+    /// Rigid-axis model: the body's compliance against standing on segments of unequal
+    /// radius, per segment (N/m of radial overlap).
     pub contact_stiffness_n_m: f64,
+    /// How the weight is shared among the segments.
+    pub load_model: LoadModel,
+    /// Beam model: bending stiffness EI of the tube lying on the ground (N·m²).
+    pub bending_stiffness_n_m2: f64,
+    /// Beam model: stiffness of one segment's mesh squeezed against the ground (N/m of
+    /// squeeze per segment, spread over its length).
+    pub foundation_stiffness_n_m: f64,
     /// Coulomb friction coefficient (isotropic).
     pub friction_coefficient: f64,
     /// Drag of the leads trailing behind the tail (N): resists the tail moving forward, goes
@@ -416,10 +424,26 @@ impl Default for GroundSpec {
         Self {
             body_weight_n: 0.05,
             contact_stiffness_n_m: 200.0,
+            load_model: LoadModel::Rigid,
+            bending_stiffness_n_m2: 4.7e-5,
+            foundation_stiffness_n_m: 300.0,
             friction_coefficient: 0.3,
             tether_drag_n: 0.0,
         }
     }
+}
+
+/// How the ground shares the body's weight among the segments
+/// ([`crate::physics::ground`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoadModel {
+    /// A straight, rigid axis: each segment presses with `k_c·max(0, rᵢ − h)`.
+    #[default]
+    Rigid,
+    /// The tube as an Euler–Bernoulli beam on a tensionless foundation (its weight, its
+    /// bending stiffness, the mesh's radial stiffness).
+    Beam,
 }
 
 /// Hall sensor (A1302-like, ratiometric) facing a magnet across the segment, and the ADC.
@@ -941,6 +965,11 @@ impl Scene {
             let positive = [
                 ("ground.body_weight_n", g.body_weight_n),
                 ("ground.contact_stiffness_n_m", g.contact_stiffness_n_m),
+                ("ground.bending_stiffness_n_m2", g.bending_stiffness_n_m2),
+                (
+                    "ground.foundation_stiffness_n_m",
+                    g.foundation_stiffness_n_m,
+                ),
                 ("ground.friction_coefficient", g.friction_coefficient),
             ];
             for (f, v) in positive {

@@ -52,3 +52,55 @@ fn friction_matters_anchors_slip_when_mu_is_small() {
     );
     assert!(b.back_slip_per_cycle_m >= a.back_slip_per_cycle_m);
 }
+
+/// The beam load model (`ground.load_model = "beam"`, /work/notes/note12_ground.md): the tube
+/// lying on the ground as a floppy beam shares the weight among the segments it rests on —
+/// the paper's "three radially expanded segments hold the ground" — and friction still
+/// matters. Its speed is reported, not asserted against the paper: with this branch's
+/// mechanics (one segment expanded at a time) it is a small net of large forward and backward
+/// steps (0.56 mm/s against the paper's 3.47: the miss the note explains).
+#[test]
+fn beam_ground_shares_the_weight_and_friction_still_matters() {
+    let beam = |extra: &str| {
+        Scene::from_toml(
+            &format!("base = \"paper\"\nname = \"beam\"\n[ground]\nload_model = \"beam\"\n{extra}"),
+            "beam.toml",
+        )
+        .unwrap()
+    };
+    let short = measure_gait(&beam(""), paper_gait(1, 8), 2, 1).unwrap();
+    let long = measure_gait(&beam(""), paper_gait(2, 8), 2, 1).unwrap();
+    let slippery = measure_gait(
+        &beam("friction_coefficient = 0.03\n"),
+        paper_gait(1, 8),
+        2,
+        1,
+    )
+    .unwrap();
+    for (name, m) in [
+        ("short", &short),
+        ("long", &long),
+        ("short μ 0.03", &slippery),
+    ] {
+        eprintln!(
+            "beam {name}: {:.3} mm/s (eq. 6 {:.3}), anchors {:.2}, largest share {:.2}, \
+             back-slip {:.2} mm/cycle, trips {}",
+            m.speed_m_s * 1e3,
+            m.eq6_m_s * 1e3,
+            m.mean_anchors,
+            m.mean_max_load_fraction,
+            m.back_slip_per_cycle_m * 1e3,
+            m.trips.len()
+        );
+    }
+    for m in [&short, &long] {
+        assert!(m.mean_anchors >= 3.0, "{m:?}");
+        assert!(m.mean_max_load_fraction < 0.5, "{m:?}");
+        assert!(m.speed_m_s < m.eq6_m_s, "{m:?}");
+        assert!(m.trips.is_empty(), "{m:?}");
+    }
+    assert!(
+        slippery.speed_m_s < short.speed_m_s - 1e-3,
+        "with μ = 0.03 the leads' drag beats the anchors: {slippery:?} vs {short:?}"
+    );
+}

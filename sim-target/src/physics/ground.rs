@@ -1,13 +1,16 @@
 //! Ground contact: normal loads from the body's weight and shape, Coulomb friction with a
 //! finite μ, the drag of the trailing leads, and slip.
 //!
-//! **Normal load.** The body rests on its widest segments: segment `i` presses on the ground
-//! along its length with `Nᵢ = k_c·(lᵢ/l₀)·max(0, rᵢ − h)`, where the common axis height `h`
-//! is set by `Σ Nᵢ = W` (the robot's weight). `k_c` is the body's compliance against standing
-//! on segments of unequal radius (a narrower segment hangs between its neighbours and sags
-//! onto the ground by its own weight over the tube's bending stiffness), per rest length `l₀`
-//! of contact. A contracted segment lifts off; segments of nearly equal radius share the load,
-//! the longer ones more.
+//! **Normal load.** The tube lies on the ground as a floppy beam ([`beam`]): an
+//! Euler–Bernoulli beam of bending stiffness `EI` (`ground.bending_stiffness_n_m2`, from the
+//! braid's strands) carrying each segment's weight `W/n` over its length, on a tensionless
+//! foundation whose stiffness is the mesh's own radial stiffness
+//! (`ground.contact_stiffness_n_m` per segment). The underside follows each segment's radius
+//! (the rhombus chain's one-row transition centred on the borders). A segment's normal load is
+//! what the ground pushes over its length. No radius threshold or load share is imposed: a
+//! narrow segment between two wide ones lifts off when the tube cannot sag that far over its
+//! span, a narrow end droops onto the ground (a 40 mm end of the paper's tube sags ≈ 3 mm
+//! under its own weight), and segments of nearly equal radius carry about their own weight.
 //!
 //! **Quasi-static friction.** At mm/s, inertia is negligible, so the horizontal forces on the
 //! body balance at every instant: `Σ fᵢ + f_t = 0` with Coulomb friction
@@ -30,11 +33,22 @@
 /// Bisection depth of an anchor change inside one step (2⁻¹² of the step).
 const MAX_EVENT_DEPTH: u32 = 12;
 
+pub mod beam;
+
+use crate::scene::{GroundSpec, LoadModel};
+
 /// Ground contact state.
 #[derive(Debug, Clone)]
 pub struct Ground {
     weight_n: f64,
     contact_k: f64,
+    load_model: LoadModel,
+    bending_ei: f64,
+    foundation_k: f64,
+    beam: beam::Beam,
+    order: Vec<usize>,
+    /// Rest length of a segment (the contact length `k_c` is given per).
+    rest_length_m: f64,
     /// Friction coefficient.
     pub friction_coefficient: f64,
     /// Drag of the trailing leads (N).
@@ -46,15 +60,12 @@ pub struct Ground {
     /// Cumulative slip distance of every segment (m): |vᵢ| integrated.
     pub slip_m: Vec<f64>,
     centres: Vec<f64>,
-    order: Vec<usize>,
     mid_radii: Vec<f64>,
     mid_lengths: Vec<f64>,
     /// Lengths at the end of the last step (the next step's start).
     lengths_now: Vec<f64>,
     /// Lengths at the end of the step being taken.
     lengths_end: Vec<f64>,
-    /// Rest length of a segment (the contact length `k_c` is given per).
-    rest_length_m: f64,
     deltas: Vec<f64>,
     /// Radii the current `loads` were shared for (reused as the next step's start).
     load_radii: Vec<f64>,
@@ -64,31 +75,30 @@ pub struct Ground {
 
 impl Ground {
     /// New contact state for `n` segments with the given lengths.
-    pub fn new(
-        n: usize,
-        (weight_n, contact_k): (f64, f64),
-        (mu, tether_drag_n): (f64, f64),
-        lengths: &[f64],
-    ) -> Ground {
+    pub fn new(n: usize, spec: &GroundSpec, lengths: &[f64]) -> Ground {
         let mut g = Ground {
-            weight_n,
-            contact_k,
-            friction_coefficient: mu,
-            tether_drag_n,
-            head_position_m: 0.0,
-            loads: vec![0.0; n],
-            slip_m: vec![0.0; n],
-            centres: vec![0.0; n],
+            weight_n: spec.body_weight_n,
+            contact_k: spec.contact_stiffness_n_m,
+            load_model: spec.load_model,
+            bending_ei: spec.bending_stiffness_n_m2,
+            foundation_k: spec.foundation_stiffness_n_m,
+            beam: beam::Beam::default(),
             order: (0..n).collect(),
-            mid_radii: vec![0.0; n],
-            mid_lengths: vec![0.0; n],
-            lengths_now: lengths.to_vec(),
-            lengths_end: lengths.to_vec(),
             rest_length_m: if lengths.is_empty() {
                 1.0
             } else {
                 lengths.iter().sum::<f64>() / lengths.len() as f64
             },
+            friction_coefficient: spec.friction_coefficient,
+            tether_drag_n: spec.tether_drag_n,
+            head_position_m: 0.0,
+            loads: vec![0.0; n],
+            slip_m: vec![0.0; n],
+            centres: vec![0.0; n],
+            mid_radii: vec![0.0; n],
+            mid_lengths: vec![0.0; n],
+            lengths_now: lengths.to_vec(),
+            lengths_end: lengths.to_vec(),
             deltas: vec![0.0; n],
             load_radii: vec![f64::NAN; n],
             end_loads: vec![0.0; n],
@@ -99,8 +109,23 @@ impl Ground {
     }
 
     /// Shares the weight among the segments of radii `radii` and lengths `lengths` (fills
-    /// `loads`).
+    /// `loads`) by the scene's load model.
     pub fn share_load(&mut self, radii: &[f64], lengths: &[f64]) {
+        match self.load_model {
+            LoadModel::Rigid => self.share_rigid(radii, lengths),
+            LoadModel::Beam => self.beam.loads(
+                (radii, lengths),
+                (self.weight_n, self.bending_ei, self.foundation_k),
+                &mut self.loads,
+            ),
+        }
+        for (lr, &r) in self.load_radii.iter_mut().zip(radii) {
+            *lr = r;
+        }
+    }
+
+    /// The rigid-axis load model: `Nᵢ = k_c·(lᵢ/l₀)·max(0, rᵢ − h)`, `Σ Nᵢ = W`.
+    fn share_rigid(&mut self, radii: &[f64], lengths: &[f64]) {
         let n = radii.len().min(self.loads.len()).min(lengths.len());
         self.order.clear();
         self.order.extend(0..n);
@@ -130,9 +155,6 @@ impl Ground {
         }
         for (i, load) in self.loads.iter_mut().enumerate().take(n) {
             *load = self.contact_k * (lengths[i] / self.rest_length_m) * (radii[i] - h).max(0.0);
-        }
-        for (lr, &r) in self.load_radii.iter_mut().zip(radii) {
-            *lr = r;
         }
     }
 

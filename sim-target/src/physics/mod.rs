@@ -427,12 +427,7 @@ impl World {
         }
         let ground = match (&scene.ground, &mechanics) {
             (Some(g), Some(m)) => {
-                let mut ground = Ground::new(
-                    n,
-                    (g.body_weight_n, g.contact_stiffness_n_m),
-                    (g.friction_coefficient, g.tether_drag_n),
-                    &m.lengths,
-                );
+                let mut ground = Ground::new(n, g, &m.lengths);
                 ground.share_load(&m.radii, &m.lengths);
                 Some(ground)
             }
