@@ -9,7 +9,9 @@ use meshworm_sim::sensitivity::{Options, UNCERTAIN, sensitivity};
 #[ignore = "fails today (issue 12, /work/notes/note12.md): wire.convection_w_m2k or \
             wire.exposed_fraction at -20 % (27 mesh-temperature trips, 8.16 -> 2.72 mm/s), \
             mesh_thermal.conductance_to_air_w_k -20 %, contact_conductance +20 % and ambient \
-            +20 % trip the firmware's mesh bound (70 °C); run with --ignored"]
+            +20 % trip the firmware's mesh bound (70 °C); with ground.load_model = \"beam\" \
+            the speed itself is a knife edge (0.56 mm/s, elasticities up to 4.6, \
+            /work/notes/note12_ground.md); run with --ignored"]
 fn no_uncertain_parameter_moved_20_percent_stops_the_worm_or_doubles_its_speed() {
     let paper = Scene::builtin("paper").unwrap();
     let bench = Scene::builtin("segment-bench").unwrap();
