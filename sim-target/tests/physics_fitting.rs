@@ -58,7 +58,7 @@ fn friction_matters_anchors_slip_when_mu_is_small() {
 /// the paper's "three radially expanded segments hold the ground" — and friction still
 /// matters. Its speed is reported, not asserted against the paper: with this branch's
 /// mechanics (one segment expanded at a time) it is a small net of large forward and backward
-/// steps (0.56 mm/s against the paper's 3.47: the miss the note explains).
+/// steps (1.1 mm/s against the paper's 3.47: the miss the note explains).
 #[test]
 fn beam_ground_shares_the_weight_and_friction_still_matters() {
     let beam = |extra: &str| {

@@ -23,8 +23,11 @@
 //! the paper's tube sags ≈ 3 mm under its own weight); segments of nearly equal radius share
 //! the weight by their own weight, not by their radius.
 
-/// Beam elements per segment (Hermite cubics: exact for nodal loads, the weight lumped).
-pub const ELEMENTS_PER_SEGMENT: usize = 4;
+/// Beam elements per segment (Hermite cubics: exact for nodal loads, the weight lumped). The
+/// contact edge moves along a segment, so the locomotion converges slowly with it: paper short
+/// wave 0.56 / 0.96 / 1.12 / 1.18 mm/s at 4 / 8 / 16 / 32 (≈ 1.24 extrapolated); 16 is within
+/// ≈ 10 % at a quarter of 32's cost.
+pub const ELEMENTS_PER_SEGMENT: usize = 16;
 
 /// Newton iterations before the solve gives up (keeps the last iterate).
 const MAX_ITERATIONS: usize = 60;
