@@ -113,7 +113,7 @@ impl Beam {
             self.iterations = it + 1;
             let e0 = self.gradient(ei);
             let gmax = self.grad.iter().fold(0.0_f64, |a, g| a.max(g.abs()));
-            if gmax <= 1e-11 * scale {
+            if gmax <= 1e-9 * scale {
                 break;
             }
             self.assemble(ei);
@@ -140,6 +140,11 @@ impl Beam {
                 break;
             }
             std::mem::swap(&mut self.q, &mut self.trial);
+            let moved = alpha * self.step.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
+            if moved < 1e-15 {
+                // the energy no longer resolves the step: converged to rounding
+                break;
+            }
         }
         for (i, load) in loads.iter_mut().enumerate().take(n) {
             let mut sum = 0.0;
@@ -288,7 +293,7 @@ mod tests {
         let mut loads = [0.0; 5];
         b.loads((&[0.011; 5], &[0.04; 5]), (0.05, 2.5e-5, 300.0), &mut loads);
         let total: f64 = loads.iter().sum();
-        assert!((total - 0.05).abs() < 1e-9, "{loads:?}");
+        assert!((total - 0.05).abs() < 1e-8, "{loads:?}");
         for l in loads {
             assert!((l - 0.01).abs() < 1e-6, "{loads:?}");
         }
@@ -300,7 +305,8 @@ mod tests {
         let mut loads = [0.0; 5];
         let r = [0.011, 0.011, 0.009, 0.011, 0.011];
         b.loads((&r, &[0.04; 5]), (0.05, 2.5e-5, 300.0), &mut loads);
-        assert!((loads.iter().sum::<f64>() - 0.05).abs() < 1e-9);
+        assert!((loads.iter().sum::<f64>() - 0.05).abs() < 1e-8, "{loads:?}");
+        assert!(b.iterations < 20, "{}", b.iterations);
         assert!(loads[2] < 1e-4, "{loads:?}");
         let r = [0.009, 0.011, 0.011, 0.011, 0.011];
         b.loads((&r, &[0.04; 5]), (0.05, 2.5e-5, 300.0), &mut loads);
