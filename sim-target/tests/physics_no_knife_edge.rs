@@ -10,7 +10,7 @@ use meshworm_sim::sensitivity::{Options, UNCERTAIN, sensitivity};
             wire.exposed_fraction at -20 % (27 mesh-temperature trips, 8.16 -> 2.72 mm/s), \
             mesh_thermal.conductance_to_air_w_k -20 %, contact_conductance +20 % and ambient \
             +20 % trip the firmware's mesh bound (70 °C); with ground.load_model = \"beam\" \
-            the speed itself is a knife edge (0.56 mm/s at 4 elements per segment, elasticities up to 4.6, \
+            the speed itself is a knife edge (1.12 mm/s, convection ±20 % gives 0.49 / 3.10, \
             /work/notes/note12_ground.md); run with --ignored"]
 fn no_uncertain_parameter_moved_20_percent_stops_the_worm_or_doubles_its_speed() {
     let paper = Scene::builtin("paper").unwrap();
