@@ -222,12 +222,14 @@ pub enum CalibrationError {
     },
 }
 
-/// The hall law of the paper: `|V^(−1/3) − δ0|` with `V = counts/full_scale·V_ref` and `δ0`
-/// from the reading at rest. Readings are floored at one count (no division by zero).
+/// The hall law of the paper, the driver's one conversion ([`crate::hall::HallLaw`], sensor
+/// supplied from the ADC reference, ADC of `full_scale + 1` steps): the size of the deflection
+/// `|δ(counts)|` from the reading at rest.
 pub fn deflection(counts: f64, rest_counts: f64, adc_reference_v: f64, full_scale: u16) -> f64 {
-    let volts = |c: f64| c.max(1.0) / f64::from(full_scale.max(1)) * adc_reference_v;
-    let delta0 = volts(rest_counts).powf(-1.0 / 3.0);
-    (volts(counts).powf(-1.0 / 3.0) - delta0).abs()
+    let bits = u8::try_from((u32::from(full_scale) + 1).ilog2()).unwrap_or(u8::MAX);
+    crate::hall::HallLaw::new(bits, adc_reference_v, adc_reference_v, rest_counts)
+        .deflection(counts)
+        .abs()
 }
 
 /// The objective `(1 − τ/t_max)·δ`.

@@ -71,7 +71,7 @@ pub use faulty::{CutMode, FaultConfig, FaultDirections, FaultHandle, FaultStats,
 pub use hal::{RemoteChannel, RemoteError, RemoteHall};
 pub use serial::{DEFAULT_BAUD, SerialTransport};
 #[cfg(feature = "sim")]
-pub use sim::{SimSetupError, SimTransport};
+pub use sim::{SimSessions, SimSetupError, SimTransport};
 pub use transport::{Clock, Transport, TransportError};
 
 /// The protocol crate (message types such as [`protocol::Duty`], [`protocol::Gait`]),

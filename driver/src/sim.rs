@@ -106,3 +106,61 @@ impl Transport for SimTransport {
         Clock::Virtual
     }
 }
+
+/// Opens driver sessions for the emulator's own firmware-driven measurements
+/// ([`meshworm_sim::fitting`], [`meshworm_sim::sensitivity`]): their requests go through the
+/// driver's request/reply loop, the one the apps use.
+///
+/// ```
+/// use meshworm_driver::SimSessions;
+/// use meshworm_sim::fitting::{measure_gait, paper_gait};
+/// use meshworm_sim::scene::Scene;
+///
+/// let run = measure_gait(&SimSessions, &Scene::builtin("paper")?, paper_gait(1, 2), 1, 1)?;
+/// assert!(run.delta_m > 0.0 && run.pulses > 0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimSessions;
+
+impl meshworm_sim::fitting::Connect for SimSessions {
+    fn connect(
+        &self,
+        sim: SharedSim,
+    ) -> Result<Box<dyn meshworm_sim::fitting::BoardSession>, meshworm_sim::fitting::SessionError>
+    {
+        let board = crate::Meshworm::builder()
+            .transport(SimTransport::from_sim(sim))
+            .open()?;
+        Ok(Box::new(MeasuredBoard { board }))
+    }
+}
+
+/// A driver session as a [`meshworm_sim::fitting::BoardSession`].
+struct MeasuredBoard {
+    board: crate::Meshworm<SimTransport>,
+}
+
+impl meshworm_sim::fitting::BoardSession for MeasuredBoard {
+    fn request(
+        &mut self,
+        request: &meshworm_protocol::Request,
+    ) -> Result<meshworm_protocol::Uplink, meshworm_sim::fitting::SessionError> {
+        Ok(self.board.request(request)?)
+    }
+
+    fn sleep(&mut self, duration: Duration) -> Result<(), meshworm_sim::fitting::SessionError> {
+        Ok(self.board.sleep(duration)?)
+    }
+
+    fn take_trips(&mut self) -> Vec<meshworm_protocol::TripReason> {
+        self.board
+            .take_events()
+            .into_iter()
+            .filter_map(|e| match e {
+                crate::Event::SafetyTrip(t) => Some(t.reason),
+                _ => None,
+            })
+            .collect()
+    }
+}

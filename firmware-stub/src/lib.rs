@@ -28,7 +28,7 @@
 //!
 //! A 1 ms timer interrupt counts [`Millis`]; the main loop feeds received bytes, polls, and
 //! sends. Everything is fixed-size: the firmware's own state is
-//! [`Firmware::state_size`] bytes (≤ 696 for 8 channels on a 64-bit host, buffers included,
+//! [`Firmware::state_size`] bytes (≤ 704 for 8 channels on a 64-bit host, buffers included,
 //! of the ATmega88PA's 1 KiB SRAM; less on AVR, where `usize` is 2 bytes).
 //!
 //! ```

@@ -25,12 +25,14 @@
 pub mod board;
 pub mod camera;
 pub mod clock;
+pub mod fitting;
 pub mod host;
 pub mod link;
 pub mod numerics;
 pub mod physics;
 pub mod provision;
 pub mod scene;
+pub mod sensitivity;
 pub mod serve;
 pub mod uart;
 

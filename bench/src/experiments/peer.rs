@@ -1,12 +1,12 @@
 //! The peer: the same coil ODE solved by diffsol (BDF, ESDIRK34, TR-BDF2), as a work-precision
 //! comparison for the default method.
 //!
-//! **Same right-hand side.** Each coil's state is `[T, (ξ,) Tₘ, E]`: the wire temperature (and
-//! the martensite fraction with rate kinetics) with the model's own `f` and Jacobian
-//! ([`meshworm_sim::physics::thermal::AlgebraicOde`], [`RateOde`]), the mesh lag and the
+//! **Same right-hand side.** Each coil's state is `[T, Tₘ, (ξ,) E]`: the wire and mesh node
+//! temperatures (and the martensite fraction with rate kinetics) with the model's own `f` and
+//! Jacobian ([`meshworm_sim::physics::thermal::AlgebraicOde`], [`RateOde`]) and the
 //! electrical energy (its quadrature) — everything the default integrates, so the errors are
 //! measured on the same variables. The Jacobian-vector product diffsol asks for is the exact
-//! one (the model's analytic Jacobian, the lag's row, the energy's gradient).
+//! one (the model's analytic Jacobian, the energy's gradient).
 //!
 //! **Same drive, the usual way for a multistep or Runge–Kutta code.** The time span is split at
 //! each switching instant of the coil (a restart: BDF at order 1); the hysteresis branch is
@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
 use meshworm_sim::numerics::accuracy::{Drive, Trajectory};
-use meshworm_sim::numerics::ode::{Lag, SmallOde};
+use meshworm_sim::numerics::ode::SmallOde;
 use meshworm_sim::physics::World;
 use meshworm_sim::physics::coil::Knot;
 use meshworm_sim::physics::thermal::{Branch, RateOde, WireModel};
@@ -73,38 +73,38 @@ pub struct PeerRun {
 struct Coil<'a> {
     wire: &'a WireModel,
     rate: bool,
-    mesh: Option<Lag<2>>,
 }
 
 impl Coil<'_> {
+    /// Model states and the energy.
     fn len(&self) -> usize {
         if self.rate { 4 } else { 3 }
     }
 
-    /// `(f, J of the wire states, P, ∂P/∂y)`.
+    /// `(f, J of the model states, P, ∂P/∂y)`, padded to three states.
     #[allow(clippy::type_complexity)]
     fn wire_parts(
         &self,
         branch: &Branch,
         duty: f64,
         x: &[f64],
-    ) -> ([f64; 2], [[f64; 2]; 2], f64, [f64; 2]) {
+    ) -> ([f64; 3], [[f64; 3]; 3], f64, [f64; 3]) {
         if self.rate {
             let ode: RateOde<'_> = self.wire.rate_ode(branch, duty);
-            let y = [x[0], x[1]];
+            let y = [x[0], x[1], x[2]];
             let (f, j) = ode.rhs_jacobian(&y);
             let (q, g) = ode.quadrature(&y);
             (f, j, q[0], g[0])
         } else {
             let ode = self.wire.algebraic_ode(branch, duty);
-            let y = [x[0]];
+            let y = [x[0], x[1]];
             let (f, j) = ode.rhs_jacobian(&y);
             let (q, g) = ode.quadrature(&y);
             (
-                [f[0], 0.0],
-                [[j[0][0], 0.0], [0.0, 0.0]],
+                [f[0], f[1], 0.0],
+                [[j[0][0], j[0][1], 0.0], [j[1][0], j[1][1], 0.0], [0.0; 3]],
                 q[0],
-                [g[0][0], 0.0],
+                [g[0][0], g[0][1], 0.0],
             )
         }
     }
@@ -126,18 +126,14 @@ pub fn run_peer(
     let wire = world
         .wire()
         .ok_or_else(|| anyhow::anyhow!("scene `{}` has no thermal model", scene.name))?;
-    let rate = wire.dimension() == 2;
-    let coil_ode = Coil {
-        wire,
-        rate,
-        mesh: wire.mesh_lag::<2>(),
-    };
+    let rate = wire.dimension() == 3;
+    let coil_ode = Coil { wire, rate };
     let n = coil_ode.len();
     let base = scene.numerics.rtol;
     let at_k = scene.numerics.atol.temperature_k * rtol / base;
     let at_x = scene.numerics.atol.fraction * rtol / base;
     let atol: Vec<f64> = if rate {
-        vec![at_k, at_x, at_k, 1e-9]
+        vec![at_k, at_k, at_x, 1e-9]
     } else {
         vec![at_k, at_k, 1e-9]
     };
@@ -151,11 +147,10 @@ pub fn run_peer(
             .ok_or_else(|| anyhow::anyhow!("no coil {i}"))?;
         let ctx = RefCell::new((coil.branch, drive.initial.get(i).copied().unwrap_or(0.0)));
         let start_state = RefCell::new({
-            let mut v = vec![coil.temperature_c];
+            let mut v = vec![coil.temperature_c, coil.mesh_temperature_c];
             if rate {
                 v.push(coil.xi);
             }
-            v.push(coil.mesh_temperature_c);
             v.push(0.0);
             v
         });
@@ -164,32 +159,18 @@ pub fn run_peer(
             *evaluations.borrow_mut() += 1;
             let (b, d) = *ctx.borrow();
             let (f, _, p, _) = c.wire_parts(&b, d, x);
-            let m = n - 2;
-            y[0] = f[0];
-            if c.rate {
-                y[1] = f[1];
-            }
-            y[m] = c.mesh.map_or(0.0, |l| {
-                l.rate(&[x[0], if c.rate { x[1] } else { 0.0 }], x[m])
-            });
+            y[..n - 1].copy_from_slice(&f[..n - 1]);
             y[n - 1] = p;
         };
         let jac = |x: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
             *jacobian_products.borrow_mut() += 1;
             let (b, d) = *ctx.borrow();
             let (_, j, _, g) = c.wire_parts(&b, d, x);
-            let m = n - 2;
-            if c.rate {
-                y[0] = j[0][0] * v[0] + j[0][1] * v[1];
-                y[1] = j[1][0] * v[0] + j[1][1] * v[1];
-                y[n - 1] = g[0] * v[0] + g[1] * v[1];
-            } else {
-                y[0] = j[0][0] * v[0];
-                y[n - 1] = g[0] * v[0];
+            let m = n - 1;
+            for (yi, row) in y.iter_mut().zip(&j).take(m) {
+                *yi = row.iter().zip(v).take(m).map(|(a, b)| a * b).sum();
             }
-            y[m] = c.mesh.map_or(0.0, |l| {
-                l.beta * (l.c[0] * v[0] + if c.rate { l.c[1] * v[1] } else { 0.0 } - v[m])
-            });
+            y[m] = g.iter().zip(v).take(m).map(|(a, b)| a * b).sum();
         };
         let init = |_p: &[f64], _t: f64, y: &mut [f64]| {
             y.copy_from_slice(&start_state.borrow());
@@ -205,9 +186,9 @@ pub fn run_peer(
         let mut knots: Vec<Knot> = Vec::new();
         let push = |knots: &mut Vec<Knot>, t: f64, y: &[f64]| {
             let xi = if rate {
-                y[1]
+                y[2]
             } else {
-                wire.fraction_and_rate(&ctx.borrow().0, &[y[0], 0.0], &[0.0, 0.0])
+                wire.fraction_and_rate(&ctx.borrow().0, &[y[0], y[1], 0.0], &[0.0; 3])
                     .0
             };
             knots.push(Knot {
@@ -216,7 +197,7 @@ pub fn run_peer(
                 rate: 0.0,
                 temperature_c: y[0],
                 temperature_rate: 0.0,
-                mesh_c: y[n - 2],
+                mesh_c: y[1],
                 mesh_rate: 0.0,
                 energy_j: y[n - 1],
                 dense: None,
@@ -255,10 +236,11 @@ pub fn run_peer(
                 let y = start_state.borrow().clone();
                 let mut s = coil.clone();
                 s.temperature_c = y[0];
+                s.mesh_temperature_c = y[1];
                 s.xi = if rate {
-                    y[1]
+                    y[2]
                 } else {
-                    wire.fraction_and_rate(&ctx.borrow().0, &[y[0], 0.0], &[0.0, 0.0])
+                    wire.fraction_and_rate(&ctx.borrow().0, &[y[0], y[1], 0.0], &[0.0; 3])
                         .0
                 };
                 s.branch = ctx.borrow().0;

@@ -174,7 +174,7 @@ impl<G: SetDutyCycle, A: HallAdc, const N: usize> Firmware<G, A, N> {
             .duty
             .permille()
             .min(self.state.limits.max_duty.permille());
-        let on_ms = u32::from(gait.pulse_ms.min(self.state.limits.max_on_ms));
+        let on_ms = gait::slot_pulse_ms(&gait).min(u32::from(self.state.limits.max_on_ms));
         if permille == 0 || on_ms == 0 {
             return Ok(());
         }

@@ -2,8 +2,9 @@
 //!
 //! # The default method: exprb43, error-controlled, per coil
 //!
-//! Per segment the state is the wire temperature `T` (and, with rate-based kinetics, the
-//! martensite fraction `ξ`); the coils are thermally independent, so every coil is integrated
+//! Per segment the state is the wire temperature `T` and the temperature `Tₘ` of the mesh node
+//! under the coil (and, with rate-based kinetics, the martensite fraction `ξ`); the coils are
+//! thermally independent, so every coil is integrated
 //! on its own step sequence ([`crate::physics::coil`]). The default method is the exponential
 //! Rosenbrock pair exprb43 ([`exprb`]: order 4, embedded order 3, one Jacobian and two extra
 //! derivative evaluations per step), with a step-size controller on the embedded estimate in
@@ -12,9 +13,11 @@
 //!
 //! Why this one:
 //! * **exact on the linear thermal part**: between two switches, outside the transformation
-//!   band, the wire obeys `m·c·T' = P − h·A·(T − T_amb)`; the method reproduces its exponential
-//!   solution, and its energy integrals, to rounding for any step — the thermal-only oracle
-//!   test, and the firmware's closed-form bound, see the same trajectory;
+//!   band, the wire and the mesh node obey a linear 2×2 system
+//!   (`C·T′ = P − G_a·(T − Tₐ) − G_c·(T − Tₘ)`, `Cₘ·Tₘ′ = G_c·(T − Tₘ) − G_m·(Tₘ − Tₐ)`); the
+//!   method reproduces its exponential solution, and its energy integrals, to rounding for any
+//!   step — the thermal-only oracle test, and the firmware's closed-form bound, see the same
+//!   trajectory;
 //! * **stable for any step, stiffly accurate**: stiff modes (rate kinetics up to 10⁷ s⁻¹) enter
 //!   only through `φ_k(h·J)`, bounded for any `h`; the step lands on the slow manifold;
 //! * **cheap**: closed-form φ-functions of a 1×1 or 2×2 matrix ([`phi`]), no Newton iteration,
@@ -31,28 +34,30 @@
 //! # The interface to the thermal model (what a new wire model supplies)
 //!
 //! The integrators see a coil only through [`ode::SmallOde<N, Q>`], implemented today by
-//! [`crate::physics::thermal::AlgebraicOde`] (`N = 1`, state `[T]`) and
-//! [`crate::physics::thermal::RateOde`] (`N = 2`, state `[T, ξ]`), built per step by
+//! [`crate::physics::thermal::AlgebraicOde`] (`N = 2`, state `[T, Tₘ]`) and
+//! [`crate::physics::thermal::RateOde`] (`N = 3`, state `[T, Tₘ, ξ]`), built per step by
 //! `WireModel::algebraic_ode` / `WireModel::rate_ode` from the coil's discrete state (the
 //! hysteresis branch and its reversal point) and the instantaneous gate duty, both **held
 //! constant over a step**. A replacement model (a different hysteron, heat-flow terms,
-//! more states up to the `[f64; 2]` the coil stores) plugs in by implementing the same trait:
+//! more states up to the `[f64; 3]` the coil stores) plugs in by implementing the same trait:
 //!
 //! * `rhs(y)` — the right-hand side `f(y)` in SI units (K/s, 1/s), smooth between events; no
 //!   branch decisions, no clamping of a genuine model violation (return a non-finite value
 //!   and the step is rejected, then reported).
 //! * `rhs_jacobian(y)` — `f(y)` and the exact `J = ∂f/∂y`. **`J` is the linear part the
 //!   method integrates exactly**: exprb43 splits `f(y) = f(y₀) + J·(y − y₀) + r(y)` at each step
-//!   start and integrates the linear part with `φ_k(h·J)` (closed form for 1×1 and 2×2,
-//!   [`phi`]). If `f` is linear with this `J` (the wire outside its transformation band at a
-//!   constant drive: `m·c·T′ = P − h·A·(T − T_amb)`), the step is exact for any `h`; stiff
+//!   start and integrates the linear part with `φ_k(h·J)` (closed form for 1×1 and 2×2, the
+//!   matrix exponential of the augmented matrix for 3×3, [`phi`]). If `f` is linear with this
+//!   `J` (the wire and its mesh node outside the transformation band at a constant drive), the
+//!   step is exact for any `h`; stiff
 //!   modes (rate kinetics, `−k`) must appear in `J`, or the method loses its stability for them.
 //!   A wrong `J` is not a crash: it only costs steps (the embedded estimate sees it).
-//! * `quadrature(y)` — integrands `[P, h·A·(T − T_amb)]` (W) and their gradients; the step
-//!   integrates them along its own solution, which is how the energy balance
-//!   `∫P dt = m·c·ΔT + ∫h·A·(T − T_amb) dt + latent` is kept to the tolerance.
-//! * `lag()` — an optional passive linear lag driven by the state (the mesh temperature
-//!   `Tₘ′ = β·(c·y + e − Tₘ)`), advanced exactly along the step; it does not feed back.
+//! * `quadrature(y)` — integrands `[P, G_a·(T − Tₐ) + G_m·(Tₘ − Tₐ)]` (W: the power and the
+//!   heat given to the air) and their gradients; the step integrates them along its own
+//!   solution, which is how the energy balance `∫P dt = C·ΔT + Cₘ·ΔTₘ + ∫(to air) dt + latent`
+//!   is kept to the tolerance.
+//! * `lag()` — an optional passive linear lag driven by the state, advanced exactly along the
+//!   step; it does not feed back (the coil model has none: its mesh node is a state).
 //! * `events(y)` — event functions whose sign changes the stepper locates inside a step
 //!   ([`stepper`]); by convention index 0 is the hysteresis **reversal** (the model's discrete
 //!   branch is changed there, in `physics::coil`, never inside `rhs`), further ones are kinks

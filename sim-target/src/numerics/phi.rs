@@ -7,8 +7,9 @@
 //! Matrices: for 1×1 and 2×2 (the coil states of the thermal model) in closed form — a 2×2
 //! function is `f(Z) = a·I + b·Z` with `b = f[λ₁, λ₂]` (the divided difference over the
 //! eigenvalues) and `a = f(λ₂) − λ₂·b`, both real for a complex pair; a (near-)double eigenvalue
-//! uses `f′` at the mean. Larger matrices use the exponential of the augmented block matrix
-//! (nalgebra's Padé approximant with scaling and squaring), slower but general.
+//! uses `f′` at the mean. Larger matrices (the 3×3 of the coil with rate kinetics) use scaling
+//! and squaring of the φ-functions themselves, on the stack (checked against the exponential
+//! of the augmented block matrix).
 
 /// Highest φ index a [`PhiTable`] holds.
 pub const PHI_MAX: usize = 5;
@@ -186,6 +187,7 @@ pub fn apply<const N: usize>(m: &[[f64; N]; N], v: &[f64; N]) -> [f64; N] {
     out
 }
 
+#[cfg(test)]
 fn identity<const N: usize>() -> [[f64; N]; N] {
     let mut m = [[0.0; N]; N];
     for (i, row) in m.iter_mut().enumerate() {
@@ -271,12 +273,109 @@ pub fn phi_table<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
             let phi1_half = combine(z, ch[1].0, 0.5 * ch[1].1);
             PhiTable { phi, phi1_half }
         }
-        _ => phi_table_general(z),
+        _ => phi_table_squaring(z),
     }
 }
 
+/// Any size, on the stack: scaling and squaring of the φ-functions themselves. With
+/// `Z = 2ˢ·W`, `‖W‖₁ ≤ 1/2`, the table at `W` comes from the series of φ₅ (Horner) and the
+/// recurrence `φ_k = W·φ_{k+1} + I/k!` downwards; then `s` doublings
+///
+/// ```text
+/// φ_k(2W) = 2⁻ᵏ·(φ₀(W)·φ_k(W) + Σ_{j=1..k} φ_j(W)/(k − j)!)
+/// ```
+///
+/// (the block-triangular form of `exp` of the augmented matrix, squared). The table one
+/// doubling before the last is the table at `Z/2`, which gives `φ₁(Z/2)`.
+fn phi_table_squaring<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
+    let norm = (0..N)
+        .map(|j| (0..N).map(|i| z[i][j].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let s = if norm.is_finite() && norm > 0.5 {
+        // at most 1100 doublings: ‖Z‖ < 2^1024
+        ((norm / 0.5).log2().ceil() as u32).min(1100)
+    } else {
+        0
+    };
+    let scale = 0.5f64.powi(s as i32);
+    let mut w = *z;
+    for row in w.iter_mut() {
+        for v in row.iter_mut() {
+            *v *= scale;
+        }
+    }
+    let mut phi = series_table(&w);
+    if s == 0 {
+        let mut half = w;
+        for row in half.iter_mut() {
+            for v in row.iter_mut() {
+                *v *= 0.5;
+            }
+        }
+        let h = series_table(&half);
+        return PhiTable {
+            phi,
+            phi1_half: h[1],
+        };
+    }
+    for _ in 1..s {
+        phi = doubled(&phi);
+    }
+    let phi1_half = phi[1];
+    PhiTable {
+        phi: doubled(&phi),
+        phi1_half,
+    }
+}
+
+/// φ₀…φ₅ of a matrix of small norm (‖W‖₁ ≤ 1/2): the series of φ₅, then downwards.
+fn series_table<const N: usize>(w: &[[f64; N]; N]) -> [[[f64; N]; N]; PHI_MAX + 1] {
+    let mut acc = [[0.0; N]; N];
+    for j in (0..SERIES_TERMS).rev() {
+        acc = matmul(w, &acc);
+        for (i, row) in acc.iter_mut().enumerate() {
+            row[i] += inv_factorial(j + PHI_MAX);
+        }
+    }
+    let mut out = [[[0.0; N]; N]; PHI_MAX + 1];
+    out[PHI_MAX] = acc;
+    for k in (0..PHI_MAX).rev() {
+        let mut m = matmul(w, &out[k + 1]);
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] += inv_factorial(k);
+        }
+        out[k] = m;
+    }
+    out
+}
+
+/// The table at `2W` from the table at `W`.
+fn doubled<const N: usize>(p: &[[[f64; N]; N]; PHI_MAX + 1]) -> [[[f64; N]; N]; PHI_MAX + 1] {
+    let mut out = [[[0.0; N]; N]; PHI_MAX + 1];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut m = matmul(&p[0], &p[k]);
+        for (j, pj) in p.iter().enumerate().take(k + 1).skip(1) {
+            let c = inv_factorial(k - j);
+            for (row, src) in m.iter_mut().zip(pj) {
+                for (v, x) in row.iter_mut().zip(src) {
+                    *v += c * x;
+                }
+            }
+        }
+        let f = 0.5f64.powi(k as i32);
+        for row in m.iter_mut() {
+            for v in row.iter_mut() {
+                *v *= f;
+            }
+        }
+        *o = m;
+    }
+    out
+}
+
 /// Any size: `exp` of the augmented matrix `[[Z, I, 0…], [0, 0, I…], …]` holds φ₁…φ₅ in its
-/// first block row.
+/// first block row (nalgebra's Padé approximant; the tests' oracle).
+#[cfg(test)]
 fn phi_table_general<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
     let blocks = PHI_MAX + 1;
     let build = |s: f64| {
@@ -536,6 +635,46 @@ mod tests {
                 for j in 0..2 {
                     let (a, b) = (t.phi1_half[i][j], g.phi1_half[i][j]);
                     assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{z:?}: {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn three_by_three_squaring_matches_the_augmented_exponential() {
+        let cases = [
+            [[-1.3, 0.4, 0.0], [2.0, -7.0, 0.1], [0.0, 0.5, -0.2]],
+            [[-0.2, 3.0, 0.0], [-3.0, -0.1, 0.0], [0.0, 0.0, -1.0]], // complex pair
+            [[-0.1, 0.02, 0.0], [0.03, -0.05, 0.0], [0.0, 0.0, 0.0]], // small, s = 0
+            // the coil with rate kinetics: a stiff fraction mode, a slow mesh node
+            [[-40.0, 3.0, -2e3], [0.6, -1.2, 0.0], [5e4, 0.0, -5e4]],
+            [[-4e2, 3e1, -2e5], [6.0, -12.0, 0.0], [5e7, 0.0, -1e7]],
+        ];
+        for z in cases {
+            let t = phi_table(&z);
+            let g = phi_table_general(&z);
+            let scale = |k: usize| {
+                g.phi[k]
+                    .iter()
+                    .flatten()
+                    .map(|v| v.abs())
+                    .fold(0.0, f64::max)
+            };
+            for k in 0..=PHI_MAX {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let (a, b) = (t.phi[k][i][j], g.phi[k][i][j]);
+                        assert!(
+                            (a - b).abs() < 1e-9 * (1.0 + scale(k)),
+                            "{z:?} k={k} ({i},{j}): {a} vs {b}"
+                        );
+                    }
+                }
+            }
+            for i in 0..3 {
+                for j in 0..3 {
+                    let (a, b) = (t.phi1_half[i][j], g.phi1_half[i][j]);
+                    assert!((a - b).abs() < 1e-9 * (1.0 + scale(1)), "{z:?}: {a} vs {b}");
                 }
             }
         }

@@ -496,3 +496,39 @@ impl Mechanics {
         Ok(out)
     }
 }
+
+/// The stress shift `S` (K) of the transformation temperatures at full austenite: the shear
+/// stress `τ = 8·F·D·K_w/(π·d³)` of the coil when it holds a free segment fully austenitic
+/// (`F` from the segment's equilibrium, `K_w` the Wahl factor), as an equivalent normal stress
+/// `√3·τ`, over the Clausius–Clapeyron slope `wire.clausius_clapeyron_mpa_k`. 0 without a
+/// slope, a phase model or the mechanics that give the load.
+///
+/// ```
+/// use meshworm_sim::{physics::stress_shift_k, scene::Scene};
+/// let s = stress_shift_k(&Scene::builtin("paper")?);
+/// assert!(s > 5.0 && s < 25.0, "{s}");
+/// # Ok::<(), meshworm_sim::scene::SceneError>(())
+/// ```
+pub fn stress_shift_k(scene: &crate::scene::Scene) -> f64 {
+    let (Some(w), Some(c), Some(m), Some(_)) =
+        (&scene.wire, &scene.coil, &scene.mesh, &scene.phase)
+    else {
+        return 0.0;
+    };
+    let Some(slope_mpa_k) = w.clausius_clapeyron_mpa_k else {
+        return 0.0;
+    };
+    let model = SegmentModel::new(m, c, w);
+    let r = model.free_radius(0.0);
+    let (tension, _) = model.coil_tension(r, 0.0);
+    let (d, dm) = (w.diameter_m, w.coil_mean_diameter_m);
+    let index = dm / d;
+    let wahl = (4.0 * index - 1.0) / (4.0 * index - 4.0) + 0.615 / index;
+    let tau = 8.0 * tension * dm * wahl / (std::f64::consts::PI * d * d * d);
+    let shift = 3f64.sqrt() * tau / (slope_mpa_k * 1e6);
+    if shift.is_finite() {
+        shift.max(0.0)
+    } else {
+        0.0
+    }
+}

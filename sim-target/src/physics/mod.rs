@@ -47,40 +47,16 @@
 //!
 //! # FITTING
 //!
-//! The parameters with no public source were fitted by hand against the paper's figures, with
-//! the test-only gait schedule ([`schedule`]) applied to the World directly (the
-//! firmware-driven checks are the board's `paper_*` tests), in this order; `scenes/paper.toml`
-//! states each value beside its key:
-//!
-//! 1. `coil.wraps = 2`: physics.md's coil geometry (0.65 m of wire, ≈ 690 turns, ≈ 82 Ω) has a
-//!    solid length of 69 mm, the whole circumference: a coil wrapped once could not contract.
-//!    Two wraps keep the wire length (and its resistance) with a pitch of 2·d at rest.
-//! 2. `coil.austenite_free_fraction = 0.80`, `coil.transformation_shear_strain = 0.0155`: the
-//!    fully martensitic coil is just slack at the rest radius (free length 1.02 × the rest coil
-//!    length), and the austenitic coil pulls a free segment (segment-bench) in by ≈ 2 mm.
-//! 3. `mesh.radial_stiffness_n_m = 300` (with the coil's ≈ 3000 N/m radial stiffness in
-//!    austenite it sets Δr ≈ 2 mm), `mesh.jam_scale_m = 0.5 mm` (braid jamming: without it the
-//!    segments the tendons shorten collapse — snap-through — as soon as two coils are hot at
-//!    once) and `mesh.braid_turns = 0.64` (N sets how much length a radius change buys, eq. 2):
-//!    N was scanned until the short-wave mean length change δ (max − min of each segment's
-//!    length per cycle, averaged over segments and the last 10 of 20 cycles) came out near the
-//!    paper's: 0.60 → 8.5 mm, 0.64 → 9.9 mm, 0.66 → 10.7 mm.
-//! 4. `ground.contact_stiffness_n_m = 7.4` with `ground.body_weight_n = 0.05` (only the ratio,
-//!    a contact compliance of ≈ 7 mm, matters; μ cancels out of the quasi-static translation):
-//!    it decides how evenly segments of nearly equal radius share the load, and so how much the
-//!    anchors slip. Scanned for the short-wave speed: 7.3 → 3.28, 7.5 → 3.55, 7.7 → 3.71,
-//!    8 → 3.83 mm/s (sensitive: the weighted median switches anchors). Stiffer contact (one
-//!    anchor carries everything) makes the body *faster* than eq. 6 (≈ 2× at 200 N/m): the
-//!    eq. 6 ideal needs all uncontracted segments anchored.
-//! 5. `calibration.duty = 0.32`: the duty at which the optimum of f_obj = (1 − t/2 s)·δ(t) on
-//!    segment-bench lies near the paper's τ (0.25 → 904 ms, 0.32 → 649 ms), checked by the
-//!    `physics_calibration` test with its own grid + golden-section search.
-//!
-//! The speed gap below eq. 6 (14 % at the fitted values; the paper measured 13 %) is not a
-//! factor: it comes out of segments that have not recovered their length when the next
-//! contraction arrives (a coil cools back through Ms–Mf in ≈ 2 s, still partly austenitic it
-//! resists the tendon's induced shortening) and of anchors that slip where the normal load is
-//! shared by segments whose centres move differently.
+//! One parameter is fitted, `mesh.braid_turns` to the paper's δ, in [`crate::fitting`]
+//! (`FITTED` lists it with the figure and the method; `tests/physics_fitting.rs` reruns the fit
+//! through the firmware and lands on the scene's value). The coil's geometry and mechanics
+//! (`coil.wraps`, `coil.austenite_free_fraction`, `coil.transformation_shear_strain`,
+//! `mesh.radial_stiffness_n_m`, `mesh.jam_scale_m`) are set from a single-segment bench
+//! (segment-bench: Δr ≈ 2 mm), each with its reason beside its key in `scenes/paper.toml`.
+//! Everything else — heat transfer, the supply, the mesh node, the ground — is an input with
+//! its source beside its key, and every locomotion figure (speed, its gap to eq. 6, the long
+//! wave, τ_opt, recovery, energy) is a prediction: `paper` marks each row `input`, `fitted`
+//! or `predicted`, and [`crate::sensitivity`] moves each uncertain input ±20 %.
 //!
 //! # Long bodies and eq. 6
 //!
@@ -120,262 +96,22 @@ pub mod mechanics;
 pub mod schedule;
 pub mod sync;
 pub mod thermal;
+mod truth;
 
 use std::cell::RefCell;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 
 use crate::numerics::{Counters, Method};
 use crate::scene::{PwmMode, Scene};
 use coil::{CoilError, CoilSettings, Knot};
 use ground::Ground;
 use hall::Hall;
-use mechanics::{Mechanics, MechanicsFailure, SegmentModel};
+pub use mechanics::stress_shift_k;
+use mechanics::{Mechanics, SegmentModel};
 use thermal::{CoilState, WireModel};
-
-/// A physics failure; every caller must treat the channels as off.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PhysicsError {
-    /// The gate slice does not match the channel count.
-    #[error("expected {expected} gate duties, got {got}")]
-    GateCount {
-        /// Channels of the world.
-        expected: usize,
-        /// Duties given.
-        got: usize,
-    },
-    /// A gate duty outside [0, 1] or not finite.
-    #[error("gate duty of channel {channel} is {duty}, outside [0, 1]")]
-    GateDuty {
-        /// Channel.
-        channel: usize,
-        /// Offending duty.
-        duty: f64,
-    },
-    /// `advance` was asked to go back in time.
-    #[error("cannot advance from t = {now_s} s back to {until_s} s")]
-    TimeReversed {
-        /// Current time.
-        now_s: f64,
-        /// Requested time.
-        until_s: f64,
-    },
-    /// The state became NaN or infinite.
-    #[error("non-finite state in segment {segment} at t = {time_s} s")]
-    NonFinite {
-        /// Time.
-        time_s: f64,
-        /// Segment.
-        segment: usize,
-    },
-    /// The coil integrator could not advance (its step control failed or a fixed step is
-    /// below the clock's resolution): an error, never a silent stop.
-    #[error("coil integration failed in segment {segment} at t = {time_s} s: {message}")]
-    StepControl {
-        /// Time.
-        time_s: f64,
-        /// Segment.
-        segment: usize,
-        /// What failed.
-        message: String,
-    },
-    /// A kinematic argument left its domain (a model error, not rounding).
-    #[error("kinematic domain violated at t = {time_s} s in segment {segment}: {what} = {value}")]
-    Domain {
-        /// Time.
-        time_s: f64,
-        /// Segment.
-        segment: usize,
-        /// Which argument.
-        what: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// The tendon/force-balance Newton did not converge.
-    #[error(
-        "mechanics did not converge at t = {time_s} s after {iterations} iterations (constraint residual {residual_m} m)"
-    )]
-    NoConvergence {
-        /// Time.
-        time_s: f64,
-        /// Iterations.
-        iterations: u32,
-        /// Residual of Σ lᵢ − L.
-        residual_m: f64,
-    },
-    /// A segment lost its axial stiffness under the tendon load.
-    #[error("segment {segment} snapped through under the tendon load at t = {time_s} s")]
-    SnapThrough {
-        /// Time.
-        time_s: f64,
-        /// Segment.
-        segment: usize,
-    },
-    /// The scene cannot be built into a world.
-    #[error("scene `{scene}` cannot be simulated: {message}")]
-    Scene {
-        /// Scene name.
-        scene: String,
-        /// Why.
-        message: String,
-    },
-}
-
-impl PhysicsError {
-    pub(crate) fn from_coil_error(e: CoilError, segment: usize) -> PhysicsError {
-        match e {
-            CoilError::NonFinite { time_s } => PhysicsError::NonFinite { time_s, segment },
-            CoilError::StepControl { time_s, failure } => PhysicsError::StepControl {
-                time_s,
-                segment,
-                message: failure.to_string(),
-            },
-            CoilError::StepTooSmall { time_s, step_s } => PhysicsError::StepControl {
-                time_s,
-                segment,
-                message: format!("step {step_s:e} s does not advance the clock"),
-            },
-        }
-    }
-
-    fn from_mechanics(f: MechanicsFailure, time_s: f64) -> PhysicsError {
-        match f {
-            MechanicsFailure::NoConvergence {
-                iterations,
-                residual_m,
-            } => PhysicsError::NoConvergence {
-                time_s,
-                iterations,
-                residual_m,
-            },
-            MechanicsFailure::SnapThrough { segment } => {
-                PhysicsError::SnapThrough { time_s, segment }
-            }
-            MechanicsFailure::Domain {
-                segment,
-                what,
-                value,
-            } => PhysicsError::Domain {
-                time_s,
-                segment,
-                what,
-                value,
-            },
-        }
-    }
-}
-
-/// Ground truth of one segment.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SegmentTruth {
-    /// Wire temperature (°C).
-    pub temperature_c: f64,
-    /// Martensite fraction ξ.
-    pub martensite_fraction: f64,
-    /// Radius (m).
-    pub radius_m: f64,
-    /// Length (m).
-    pub length_m: f64,
-    /// Position of the segment centre (m, x forward).
-    pub position_m: f64,
-    /// Coil current (A, RMS over PWM).
-    pub current_a: f64,
-    /// Joule power (W, averaged over PWM).
-    pub power_w: f64,
-    /// Electrical energy drawn by this coil (J).
-    pub energy_j: f64,
-    /// Coil tension (N).
-    pub coil_tension_n: f64,
-    /// Normal load on the ground (N).
-    pub normal_load_n: f64,
-    /// Mesh temperature at the coil contact (°C; ambient if not modelled).
-    pub mesh_temperature_c: f64,
-    /// Highest wire temperature so far (°C).
-    pub peak_temperature_c: f64,
-}
-
-/// Ground-truth snapshot.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Truth {
-    /// Simulated time (s).
-    pub time_s: f64,
-    /// Per segment (segment 0 = head).
-    pub segments: Vec<SegmentTruth>,
-    /// Position of the head end of the body (m, x forward).
-    pub body_position_m: f64,
-    /// Electrical energy drawn so far (∫ I²R dt over all coils, J).
-    pub energy_j: f64,
-    /// Σ lᵢ (m).
-    pub tendon_length_m: f64,
-    /// Tendon tension (N).
-    pub tendon_tension_n: f64,
-    /// Hottest mesh contact so far (°C; ambient if not modelled).
-    pub mesh_temperature_max_c: f64,
-    /// Hottest wire so far, over all coils (°C; ambient without a thermal model).
-    pub wire_temperature_max_c: f64,
-    /// Every wire that passed its damage limit and every mesh that passed its glass
-    /// transition so far (empty when nothing was damaged).
-    pub damage: Vec<Damage>,
-}
-
-/// What was damaged.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DamagedPart {
-    /// The NiTi wire passed [`thermal::WireModel::max_temperature_c`].
-    Wire,
-    /// The mesh at the coil passed its glass transition.
-    Mesh,
-}
-
-/// A coil or its mesh driven past its limit.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Damage {
-    /// The segment (= coil = MOSFET channel).
-    pub segment: usize,
-    /// Wire or mesh.
-    pub part: DamagedPart,
-    /// The limit passed and when, with the peak so far.
-    #[serde(flatten)]
-    pub exceedance: thermal::Exceedance,
-}
-
-impl std::fmt::Display for Damage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let e = &self.exceedance;
-        let (what, limit) = match self.part {
-            DamagedPart::Wire => ("wire", "damage limit"),
-            DamagedPart::Mesh => ("mesh", "glass transition"),
-        };
-        write!(
-            f,
-            "coil {} {what} reached {:.1} °C at t = {:.3} s (its {limit} {:.1} °C, first passed at t = {:.3} s)",
-            self.segment, e.peak_c, e.peak_time_s, e.limit_c, e.first_time_s
-        )
-    }
-}
-
-/// Energy bookkeeping over all coils since the start (J).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct EnergyBalance {
-    /// ∫ I²R dt.
-    pub input_j: f64,
-    /// m·c·(T − T₀).
-    pub stored_j: f64,
-    /// ∫ h·A·(T − T_amb) dt.
-    pub convected_j: f64,
-    /// m·L·(ξ₀ − ξ): heat absorbed by the transformation.
-    pub latent_j: f64,
-}
-
-impl EnergyBalance {
-    /// input − stored − convected − latent.
-    pub fn residual_j(&self) -> f64 {
-        self.input_j - self.stored_j - self.convected_j - self.latent_j
-    }
-}
+pub use truth::{Damage, DamagedPart, EnergyBalance, PhysicsError, SegmentTruth, Truth};
 
 /// What a reading sees: every coil's state and the mechanics at the world's time.
 #[derive(Debug, Clone)]
@@ -433,6 +169,7 @@ impl World {
                 scene.phase.as_ref(),
                 scene.mesh_thermal.as_ref(),
                 ambient,
+                stress_shift_k(scene),
             )),
             _ => None,
         };
@@ -466,14 +203,8 @@ impl World {
         }
         let ground = match (&scene.ground, &mechanics) {
             (Some(g), Some(m)) => {
-                let mut ground = Ground::new(
-                    n,
-                    g.body_weight_n,
-                    g.contact_stiffness_n_m,
-                    g.friction_coefficient,
-                    &m.lengths,
-                );
-                ground.share_load(&m.radii);
+                let mut ground = Ground::new(n, g, &m.lengths);
+                ground.share_load(&m.radii, &m.lengths);
                 Some(ground)
             }
             _ => None,
@@ -822,96 +553,6 @@ impl World {
         m.radii.get(ch).map(|&r| h.field_voltage(r))
     }
 
-    /// Ground-truth snapshot.
-    pub fn truth(&self) -> Truth {
-        let view = self.view();
-        let mech = view.mechanics.as_ref().or(self.mechanics.as_ref());
-        let ground = view.ground.as_ref().or(self.ground.as_ref());
-        let n = self.channels;
-        let mut segments = Vec::with_capacity(n);
-        let mut energy = 0.0;
-        let mut mesh_max = self.ambient_c;
-        let mut wire_max = self.ambient_c;
-        for i in 0..n {
-            let coil = view.coils.get(i);
-            let (current, power) = match (self.wire.as_ref(), coil) {
-                (Some(w), Some(c)) => w.current_and_power(c),
-                _ => (0.0, 0.0),
-            };
-            let (radius, length, tension) = match mech {
-                Some(m) => {
-                    let r = m.radii[i];
-                    let xi = coil.map(|c| c.xi).unwrap_or(1.0);
-                    (r, m.lengths[i], m.model.coil_tension(r, xi).0)
-                }
-                None => (0.0, 0.0, 0.0),
-            };
-            let (position, load) = match (ground, mech) {
-                (Some(g), _) => (g.centre_position(i), g.loads[i]),
-                (None, Some(m)) => (
-                    -(m.lengths[..i].iter().sum::<f64>() + 0.5 * m.lengths[i]),
-                    0.0,
-                ),
-                _ => (0.0, 0.0),
-            };
-            if let Some(c) = coil {
-                energy += c.energy_in_j;
-                mesh_max = mesh_max.max(c.peak_mesh_temperature_c);
-                wire_max = wire_max.max(c.peak_temperature_c);
-            }
-            segments.push(SegmentTruth {
-                temperature_c: coil.map(|c| c.temperature_c).unwrap_or(self.ambient_c),
-                martensite_fraction: coil.map(|c| c.xi).unwrap_or(1.0),
-                radius_m: radius,
-                length_m: length,
-                position_m: position,
-                current_a: current,
-                power_w: power,
-                energy_j: coil.map(|c| c.energy_in_j).unwrap_or(0.0),
-                coil_tension_n: tension,
-                normal_load_n: load,
-                mesh_temperature_c: coil.map(|c| c.mesh_temperature_c).unwrap_or(self.ambient_c),
-                peak_temperature_c: coil.map(|c| c.peak_temperature_c).unwrap_or(self.ambient_c),
-            });
-        }
-        Truth {
-            time_s: self.time,
-            segments,
-            body_position_m: ground.map(|g| g.head_position_m).unwrap_or(0.0),
-            energy_j: energy,
-            tendon_length_m: mech.map(|m| m.total_length()).unwrap_or(0.0),
-            tendon_tension_n: mech.map(|m| m.tension_n).unwrap_or(0.0),
-            mesh_temperature_max_c: mesh_max,
-            wire_temperature_max_c: wire_max,
-            damage: damage_of(&view.coils),
-        }
-    }
-
-    /// Every wire past its damage limit and every mesh past its glass transition so far, in
-    /// segment order (wire before mesh).
-    pub fn damage(&self) -> Vec<Damage> {
-        damage_of(&self.view().coils)
-    }
-
-    /// Energy bookkeeping over all coils.
-    pub fn energy_balance(&self) -> EnergyBalance {
-        let mut b = EnergyBalance {
-            input_j: 0.0,
-            stored_j: 0.0,
-            convected_j: 0.0,
-            latent_j: 0.0,
-        };
-        if let Some(w) = self.wire.as_ref() {
-            for c in &self.view().coils {
-                b.input_j += c.energy_in_j;
-                b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c);
-                b.convected_j += c.energy_convected_j;
-                b.latent_j += w.latent_j * (c.initial_xi - c.xi);
-            }
-        }
-        b
-    }
-
     /// The wire model, if the thermal model is active.
     pub fn wire(&self) -> Option<&WireModel> {
         self.wire.as_ref()
@@ -973,25 +614,4 @@ fn solve_mechanics_at(p: MechanicsParts<'_>, xis: &[f64], t: f64) -> Result<(), 
         g.update(&m.lengths, p.radii_before, &m.radii);
     }
     Ok(())
-}
-
-fn damage_of(coils: &[CoilState]) -> Vec<Damage> {
-    let mut out = Vec::new();
-    for (segment, c) in coils.iter().enumerate() {
-        if let Some(exceedance) = c.wire_damage {
-            out.push(Damage {
-                segment,
-                part: DamagedPart::Wire,
-                exceedance,
-            });
-        }
-        if let Some(exceedance) = c.mesh_damage {
-            out.push(Damage {
-                segment,
-                part: DamagedPart::Mesh,
-                exceedance,
-            });
-        }
-    }
-    out
 }

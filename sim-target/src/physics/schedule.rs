@@ -17,7 +17,8 @@ pub struct GaitSchedule {
     pub segments: usize,
     /// Gait period (s).
     pub period_s: f64,
-    /// Pulse length (s).
+    /// Drive of one contraction (s): each of its `wave_length` slots pulses `pulse_s / wave_length`
+    /// (rounded up to the nanosecond), as the firmware does.
     pub pulse_s: f64,
     /// Number of waves N_w.
     pub waves: usize,
@@ -38,7 +39,8 @@ impl GaitSchedule {
         )
     }
 
-    /// Long wave (N_w = 1, l_w = 2: the preset [`gait::long_wave`]).
+    /// Long wave (N_w = 1, l_w = 2: the preset [`gait::long_wave`]), the contraction's
+    /// `pulse_s` split over its two slots as the firmware does ([`gait::slot_pulse_ms`]).
     pub fn long_wave(segments: usize, period_s: f64, pulse_s: f64) -> GaitSchedule {
         GaitSchedule::of_shape(
             &gait::long_wave(0, 0, 0, Duty::FULL, Direction::Forward, None),

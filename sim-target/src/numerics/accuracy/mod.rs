@@ -224,8 +224,9 @@ impl Reference {
             // the step's own continuous extension (follows stiff transients)
             let y = d.at(t);
             out.temperature_c = y[0];
-            if d.n == 2 {
-                out.xi = y[1];
+            out.mesh_c = y[1];
+            if d.n == 3 {
+                out.xi = y[2];
             }
         }
         Some(out)
@@ -259,7 +260,7 @@ fn interpolate(a: &Knot, b: &Knot, t: f64) -> Knot {
             b.temperature_rate,
         ),
         temperature_rate: a.temperature_rate + s * (b.temperature_rate - a.temperature_rate),
-        // the mesh lag (τ of seconds) is smooth: Hermite; the energy: linear
+        // the mesh node (τ of seconds) is smooth: Hermite; the energy: linear
         mesh_c: herm(a.mesh_c, a.mesh_rate, b.mesh_c, b.mesh_rate),
         mesh_rate: a.mesh_rate + s * (b.mesh_rate - a.mesh_rate),
         energy_j: a.energy_j + s * (b.energy_j - a.energy_j),

@@ -8,19 +8,20 @@
 
 use std::time::Instant;
 
-use anyhow::{Context as _, Result};
-use meshworm_protocol::{Direction, Duty, Gait};
+use anyhow::Result;
 use serde_json::json;
 
+mod measure;
+mod sensitivity;
+
 use super::Context;
-use super::calibrate::{CalibrationOutcome, CalibrationPlan, run_calibration};
-use super::gait::{GaitRun, GaitSpec, finite, run_gait};
-use super::sweep::{SweepResult, run_sweep};
-use crate::cli::{GlobalArgs, PaperArgs, SweepArgs};
+use super::gait::finite;
+use crate::cli::PaperArgs;
+use crate::output::Table;
 use crate::output::report::Report;
 use crate::output::table::{num, rel_diff};
-use crate::output::{Output, Table};
-use crate::target::{Target, load_scene};
+use measure::{measure, trips};
+use sensitivity::{sensitivity_json, sensitivity_note, write_sensitivity};
 
 /// The paper's reported values (Seok et al., §IV–V, Figs. 12, 14–19): the reference column.
 pub mod reference {
@@ -40,202 +41,59 @@ pub mod reference {
     pub const PULSE_MS: u16 = 200;
     /// Fig. 12's drive levels (mA).
     pub const FIG12_CURRENTS_MA: [f64; 2] = [200.0, 400.0];
+    /// Recovery of a segment after one pulse (s), §IV-A: "about 2 s".
+    pub const RECOVERY_S: f64 = 2.0;
 }
 
-/// Everything the paper command measured.
-#[derive(Debug)]
-struct PaperRun {
-    short: GaitRun,
-    long: GaitRun,
-    sweep: SweepResult,
-    calibration: CalibrationOutcome,
-    coil_geometry: Option<CoilGeometryEnergy>,
-    scene_resistance_ohm: Option<(f64, f64)>,
-}
-
-/// The energy of one gait pulse on a copy of the scene whose coil resistance is the one of the
-/// coil geometry (wire length × resistance per metre).
-#[derive(Debug, Clone, Copy)]
-struct CoilGeometryEnergy {
-    resistance_ohm: f64,
-    energy_per_pulse_j: f64,
-}
-
-fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpec {
-    GaitSpec {
-        gait: Gait {
-            waves: 1,
-            wave_length,
-            segments,
-            period_ms: reference::PERIOD_MS,
-            pulse_ms: reference::PULSE_MS,
-            duty: Duty::FULL,
-            direction: Direction::Forward,
-            cycles: Some(cycles),
-        },
-        settle_cycles: (cycles / 4).clamp(1, 2),
-        telemetry_ms: 20,
-        label: label.to_string(),
+/// What each figure of `paper --json` is: `input` (a scene value or arithmetic on inputs),
+/// `fitted` (restates a fit to a paper figure: see `meshworm_sim::fitting::FITTED`) or
+/// `predicted` (comes out of the model).
+pub fn provenance_of(key: &str) -> &'static str {
+    if meshworm_sim::fitting::FITTED_FIGURES.contains(&key) || key == "delta_per_segment_mm" {
+        return "fitted";
+    }
+    match key {
+        "coil_resistance_martensite_ohm"
+        | "coil_resistance_austenite_ohm"
+        | "coil_resistance_geometry_ohm"
+        | "calibration_duty"
+        | "calibration_current_equivalent_ma" => "input",
+        _ => "predicted",
     }
 }
 
-/// Interlock trips (heat budget, max on-time …) during a gait.
-fn trips(run: &GaitRun) -> usize {
-    run.events
-        .iter()
-        .filter(|e| matches!(e, meshworm_driver::Event::SafetyTrip(_)))
-        .count()
-}
-
-fn segments_of(target: &Target) -> Result<u8> {
-    let n = target
-        .scene()
-        .map(|s| s.segments())
-        .unwrap_or(5)
-        .min(usize::from(target.info().channels));
-    u8::try_from(n).context("more than 255 segments")
-}
-
-/// A gait on a fresh emulator (or on the board).
-fn gait_on(
-    global: &GlobalArgs,
-    board: Option<&Target>,
-    wave_length: u8,
-    cycles: u16,
-    label: &str,
-    out: &Output,
-) -> Result<GaitRun> {
-    match board {
-        Some(target) => {
-            let spec = gait_spec(segments_of(target)?, wave_length, cycles, label);
-            let run = run_gait(target, &spec, out, label);
-            target.safe_off();
-            run
-        }
-        None => {
-            let target = Target::open(global, "paper")?;
-            let spec = gait_spec(segments_of(&target)?, wave_length, cycles, label);
-            run_gait(&target, &spec, out, label)
-        }
-    }
-}
-
-/// Energy per pulse with the coil-geometry resistance (emulator, when the scene has a wire):
-/// the scene's coil is R_M = R′·L in martensite and R_A = R_M·ρ_A/ρ_M in austenite; the
-/// coil-geometry case holds R = R′·L whatever the phase (ρ_A = ρ_M).
-fn coil_geometry_energy(global: &GlobalArgs, out: &Output) -> Result<Option<CoilGeometryEnergy>> {
-    if global.port.is_some() {
-        return Ok(None);
-    }
-    let loaded = load_scene(global.sim.as_deref(), "paper")?;
-    let Some(wire) = loaded.scene.wire.as_ref() else {
-        return Ok(None);
-    };
-    let geometry_ohm = wire.resistance_per_m * wire.length_m;
-    let loaded = loaded.overridden(
-        "wire.resistivity_austenite_uohm_cm = wire.resistivity_martensite_uohm_cm",
-        |scene| {
-            if let Some(wire) = scene.wire.as_mut() {
-                wire.resistivity_austenite_uohm_cm = wire.resistivity_martensite_uohm_cm;
-            }
-        },
-    );
-    let target = Target::emulator(loaded, global.seed)?;
-    let spec = gait_spec(segments_of(&target)?, 1, 1, "coil-geometry");
-    let spec = GaitSpec {
-        settle_cycles: 0,
-        ..spec
-    };
-    let run = run_gait(&target, &spec, out, "coil-geometry R")?;
-    Ok(Some(CoilGeometryEnergy {
-        resistance_ohm: geometry_ohm,
-        energy_per_pulse_j: run.summary().energy_per_pulse_j,
-    }))
-}
-
-/// The scene's coil resistance in martensite and in austenite (Ω).
-fn scene_resistance(global: &GlobalArgs) -> Option<(f64, f64)> {
-    if global.port.is_some() {
-        return None;
-    }
-    let scene = load_scene(global.sim.as_deref(), "paper").ok()?.scene;
-    let wire = scene.wire.as_ref()?;
-    let r_m = wire.resistance_per_m * wire.length_m;
-    Some((
-        r_m,
-        r_m * wire.resistivity_austenite_uohm_cm / wire.resistivity_martensite_uohm_cm,
-    ))
-}
-
-fn measure(ctx: &Context, args: &PaperArgs) -> Result<PaperRun> {
-    let global = &ctx.global;
-    let out = &ctx.out;
-    let sweep_args = SweepArgs {
-        currents_ma: reference::FIG12_CURRENTS_MA.to_vec(),
-        pulses_ms: Vec::new(),
-        channel: 0,
-        target_fraction: 0.9,
-        record_ms: 4000,
-        full_scale_ma: args.full_scale_ma,
-    };
-    // Fig. 12 and Fig. 19 run on a single segment: the segment-bench scene, unless --sim chose
-    // a scene (then everything runs on it).
-    let bench_global = GlobalArgs {
-        sim: global
-            .sim
-            .clone()
-            .or_else(|| Some("segment-bench".to_string())),
-        ..global.clone()
-    };
-    let plan = CalibrationPlan {
-        channel: 0,
-        start_ms: None,
-        iterations: args.iterations,
-        duty: args.calibration_duty,
-        t_max_ms: None,
-    };
-    if global.port.is_some() {
-        // One board: everything in turn.
-        let board = Target::open(global, "paper")?;
-        let short = gait_on(global, Some(&board), 1, args.cycles, "short-wave", out)?;
-        let long = gait_on(global, Some(&board), 2, args.cycles, "long-wave", out)?;
-        drop(board);
-        let sweep = run_sweep(global, &sweep_args, out)?;
-        let target = Target::open(global, "paper")?;
-        let calibration = run_calibration(&target, &plan, out)?;
-        return Ok(PaperRun {
-            short,
-            long,
-            sweep,
-            calibration,
-            coil_geometry: None,
-            scene_resistance_ohm: None,
-        });
-    }
-    // The emulator: independent experiments on fresh boards, two at a time.
-    std::thread::scope(|scope| {
-        let long = scope.spawn(|| -> Result<(GaitRun, CalibrationOutcome)> {
-            let long = gait_on(global, None, 2, args.cycles, "long-wave", out)?;
-            let target = Target::open(&bench_global, "segment-bench")?;
-            let calibration = run_calibration(&target, &plan, out)?;
-            Ok((long, calibration))
-        });
-        let short = gait_on(global, None, 1, args.cycles, "short-wave", out)?;
-        let sweep = run_sweep(&bench_global, &sweep_args, out)?;
-        let coil_geometry = coil_geometry_energy(global, out)?;
-        let (long, calibration) = long
-            .join()
-            .map_err(|_| anyhow::anyhow!("the long-wave experiment failed"))??;
-        Ok(PaperRun {
-            short,
-            long,
-            sweep,
-            calibration,
-            coil_geometry,
-            scene_resistance_ohm: scene_resistance(global),
-        })
-    })
-}
+/// The figures of the JSON that get a provenance entry.
+const FIGURE_KEYS: &[&str] = &[
+    "delta_mm",
+    "delta_per_segment_mm",
+    "speed_theory_mm_s",
+    "speed_measured_mm_s",
+    "speed_below_eq6",
+    "speed_long_wave_mm_s",
+    "speed_long_wave_theory_mm_s",
+    "delta_long_wave_mm",
+    "long_wave_back_slip_per_cycle_mm",
+    "long_wave_mean_anchors",
+    "short_wave_back_slip_per_cycle_mm",
+    "short_wave_mean_anchors",
+    "energy_per_pulse_j",
+    "energy_per_pulse_coil_geometry_j",
+    "coil_resistance_martensite_ohm",
+    "coil_resistance_austenite_ohm",
+    "coil_resistance_geometry_ohm",
+    "tau_opt_ms",
+    "calibration_duty",
+    "calibration_current_equivalent_ma",
+    "recovery_s",
+    "fig12_400ma_faster",
+    "fig12_400ma_less_energy",
+    "fig12_levels",
+    "fig12_points",
+    "peak_coil_short_wave_c",
+    "peak_coil_long_wave_c",
+    "interlock_trips_short_wave",
+    "interlock_trips_long_wave",
+];
 
 /// Runs `paper`.
 pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
@@ -334,12 +192,13 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         }
     };
     let hall_mean = |s: &super::gait::GaitSummary| crate::stats::mean(&s.delta_hall);
-    let mut t = Table::new(&["quantity", "paper", "this run", "difference"]);
+    let mut t = Table::new(&["quantity", "paper", "this run", "difference", "kind"]);
     t.row(&[
         "δ, mean segment length change (mm)".to_string(),
         num(reference::DELTA_MM, 2),
         tracked(short.delta_truth_mean_mm, 2),
         rel_diff(short.delta_truth_mean_mm, reference::DELTA_MM),
+        "fitted".to_string(),
     ]);
     t.row(&[
         "hall sensors: swing per cycle, short / long wave (V^-1/3)".to_string(),
@@ -350,24 +209,28 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             num(hall_mean(&long), 4)
         ),
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "eq. 6 speed δ·N_w·l_w·f, short wave (mm/s)".to_string(),
         num(reference::SPEED_THEORY_MM_S, 2),
         tracked(short.speed_theory_mm_s, 2),
         rel_diff(short.speed_theory_mm_s, reference::SPEED_THEORY_MM_S),
+        "fitted".to_string(),
     ]);
     t.row(&[
         "measured speed, short wave (mm/s)".to_string(),
         num(reference::SPEED_MEASURED_MM_S, 2),
         tracked(short.speed_measured_mm_s, 2),
         rel_diff(short.speed_measured_mm_s, reference::SPEED_MEASURED_MM_S),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "measured below eq. 6 by".to_string(),
         rel_diff(reference::SPEED_MEASURED_MM_S, reference::SPEED_THEORY_MM_S),
         rel_diff(short.speed_measured_mm_s, short.speed_theory_mm_s),
         String::new(),
+        "predicted".to_string(),
     ]);
     let long_slower = long.speed_measured_mm_s < short.speed_measured_mm_s;
     t.row(&[
@@ -391,6 +254,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             tracked(f64::NAN, 2)
         },
         String::new(),
+        "predicted".to_string(),
     ]);
     let r_scene = run
         .scene_resistance_ohm
@@ -401,6 +265,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         format!("≈ {}", num(reference::ENERGY_PER_PULSE_J, 1)),
         metered(short.energy_per_pulse_j, 2),
         rel_diff(short.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+        "predicted".to_string(),
     ]);
     if let Some(c) = run.coil_geometry {
         t.row(&[
@@ -411,6 +276,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "(≈ 100 Ω implied)".to_string(),
             num(c.energy_per_pulse_j, 2),
             rel_diff(c.energy_per_pulse_j, reference::ENERGY_PER_PULSE_J),
+            "predicted".to_string(),
         ]);
     }
     let yes = |b: Option<bool>| match b {
@@ -436,6 +302,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             num(l200.map(|l| l.time_to_target_s).unwrap_or(f64::NAN), 2)
         ),
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         "Fig. 12: 400 mA spends less energy to get there".to_string(),
@@ -451,6 +318,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             )
         },
         String::new(),
+        "predicted".to_string(),
     ]);
     t.row(&[
         format!(
@@ -460,7 +328,44 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         format!("≈ {}", num(reference::TAU_OPT_MS, 0)),
         num(run.calibration.tau_opt_ms, 0),
         rel_diff(run.calibration.tau_opt_ms, reference::TAU_OPT_MS),
+        "predicted".to_string(),
     ]);
+    if let Some(m) = &run.model {
+        let recovery = m.pulse.recovery_s.unwrap_or(f64::NAN);
+        t.row(&[
+            "recovery after one 400 mA × 200 ms pulse, segment bench (s)".to_string(),
+            format!("≈ {}", num(reference::RECOVERY_S, 1)),
+            if recovery.is_finite() {
+                num(recovery, 2)
+            } else {
+                "not within 8 s".to_string()
+            },
+            rel_diff(recovery, reference::RECOVERY_S),
+            "predicted".to_string(),
+        ]);
+        t.row(&[
+            "back-slip per cycle, short / long wave (mm)".to_string(),
+            "(long: poor anchoring)".to_string(),
+            format!(
+                "{} / {}",
+                num(m.short.back_slip_per_cycle_m * 1e3, 2),
+                num(m.long.back_slip_per_cycle_m * 1e3, 2)
+            ),
+            String::new(),
+            "predicted".to_string(),
+        ]);
+        t.row(&[
+            "segments anchoring (≥ 10 % of the weight), short / long wave".to_string(),
+            "3 (short wave)".to_string(),
+            format!(
+                "{} / {}",
+                num(m.short.mean_anchors, 2),
+                num(m.long.mean_anchors, 2)
+            ),
+            String::new(),
+            "predicted".to_string(),
+        ]);
+    }
     let subtitle = format!(
         "meshworm-bench paper — {} cycles per gait, {} (the hall sensors' noise), on {}",
         args.cycles,
@@ -491,13 +396,22 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
         run.calibration.target,
         run.calibration.drive_note()
     ));
-    notes.push(
-        "Fitted, not predicted: δ (by mesh.braid_turns), the short-wave measured speed (by \
-         ground.contact_stiffness_n_m) and τ (by calibration.duty) were tuned to the paper's \
-         values (FITTING in sim-target/src/physics/mod.rs); the other rows are predictions of \
-         the model."
-            .to_string(),
-    );
+    notes.push(format!(
+        "Kind: `fitted` rows restate a fit to the paper ({}: see meshworm_sim::fitting::FITTED); \
+         `input` rows are scene values; every `predicted` row comes out of the model.",
+        meshworm_sim::fitting::FITTED
+            .iter()
+            .map(|f| format!("{} fitted to {}", f.key, f.figure))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
+        notes.push(sensitivity_note(sens));
+    }
+    // before the report, which embeds every figure written so far
+    if let Some(sens) = run.model.as_ref().and_then(|m| m.sensitivity.as_ref()) {
+        write_sensitivity(sens, &ctx.out)?;
+    }
     let report = Report {
         title: "Meshworm: the paper's results on this run".to_string(),
         subtitle: subtitle.clone(),
@@ -506,7 +420,26 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
     }
     .write(&ctx.out)?;
     if ctx.out.is_json() {
-        return ctx.out.json(&json!({
+        let m = run.model.as_ref();
+        let mut v = json!({
+            "speed_below_eq6": finite(1.0 - short.speed_measured_mm_s / short.speed_theory_mm_s),
+            "recovery_s": m.and_then(|m| m.pulse.recovery_s).map(finite),
+            "recovery_pulse_ms": meshworm_sim::fitting::RECOVERY_PULSE_MS,
+            "short_wave_back_slip_per_cycle_mm": m.map(|m| finite(m.short.back_slip_per_cycle_m * 1e3)),
+            "short_wave_mean_anchors": m.map(|m| finite(m.short.mean_anchors)),
+            "long_wave_back_slip_per_cycle_mm": m.map(|m| finite(m.long.back_slip_per_cycle_m * 1e3)),
+            "long_wave_mean_anchors": m.map(|m| finite(m.long.mean_anchors)),
+            "fitted_parameters": meshworm_sim::fitting::FITTED.iter().map(|f| json!({
+                "key": f.key, "figure": f.figure, "how": f.how,
+            })).collect::<Vec<_>>(),
+            "sensitivity": m.and_then(|m| m.sensitivity.as_ref()).map(sensitivity_json),
+        });
+        let provenance: serde_json::Map<String, serde_json::Value> = FIGURE_KEYS
+            .iter()
+            .map(|&k| (k.to_string(), json!(provenance_of(k))))
+            .collect();
+        v["provenance"] = serde_json::Value::Object(provenance);
+        let rest = json!({
             "delta_mm": finite(short.delta_truth_mean_mm),
             "speed_theory_mm_s": finite(short.speed_theory_mm_s),
             "speed_measured_mm_s": finite(short.speed_measured_mm_s),
@@ -524,6 +457,7 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "fig12_400ma_faster": faster,
             "fig12_400ma_less_energy": less_energy,
             "fig12_levels": super::sweep::sweep_json(&run.sweep)["levels"].clone(),
+            "fig12_points": super::sweep::sweep_json(&run.sweep)["points"].clone(),
             "delta_per_segment_mm": short.delta_truth_mm.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
             "peak_coil_short_wave_c": finite(short.peak_coil_c),
             "peak_coil_long_wave_c": finite(long.peak_coil_c),
@@ -536,7 +470,13 @@ pub fn run(ctx: &Context, args: &PaperArgs) -> Result<()> {
             "run_time_s": elapsed,
             "output_dir": ctx.out.dir().display().to_string(),
             "report": report.display().to_string(),
-        }));
+        });
+        if let (Some(a), Some(b)) = (v.as_object_mut(), rest.as_object()) {
+            for (k, x) in b {
+                a.insert(k.clone(), x.clone());
+            }
+        }
+        return ctx.out.json(&v);
     }
     ctx.out.say(subtitle);
     ctx.out.say(t);
