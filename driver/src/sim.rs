@@ -113,8 +113,8 @@ impl Transport for SimTransport {
 ///
 /// ```
 /// use meshworm_driver::SimSessions;
-/// use meshworm_sim::fitting::{measure_gait, paper_gait};
-/// use meshworm_sim::scene::Scene;
+/// use meshworm_driver::emulator::fitting::{measure_gait, paper_gait};
+/// use meshworm_driver::emulator::scene::Scene;
 ///
 /// let run = measure_gait(&SimSessions, &Scene::builtin("paper")?, paper_gait(1, 2), 1, 1)?;
 /// assert!(run.delta_m > 0.0 && run.pulses > 0);

@@ -736,6 +736,8 @@ fn the_planner_s_next_switch_lands_on_every_edge() {
             assert!(switches.contains(&k), "edge at {k} missed");
         }
     }
-    // slot starts and pulse ends only
-    assert!(switches.iter().all(|&s| s % 500 == 0 || s % 500 == 200));
+    // slot starts and pulse ends only: the 700 ms contraction is driven 350 ms in each of
+    // its two slots (slot_pulse_ms)
+    assert_eq!(meshworm_firmware::gait::slot_pulse_ms(&gait), 350);
+    assert!(switches.iter().all(|&s| s % 500 == 0 || s % 500 == 350));
 }

@@ -99,6 +99,7 @@ pub const FITTED_FIGURES: &[&str] = &["delta_mm", "speed_theory_mm_s"];
 
 /// Why a measurement failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum MeasureError {
     /// The scene could not be built into a board.
     #[error("cannot build the board")]

@@ -249,7 +249,33 @@ fn driver_errors() -> Vec<(String, Error)> {
 }
 
 fn sim_errors() -> Vec<(&'static str, Box<dyn StdError>)> {
+    use meshworm_sim::fitting::MeasureError;
     vec![
+        (
+            "MeasureError::Board",
+            Box::new(MeasureError::Board(sim_error())),
+        ),
+        (
+            "MeasureError::Session",
+            Box::new(MeasureError::Session(Box::new(ConnectError::from(
+                TransportError::Io(std::io::Error::other("EIO")),
+            )))),
+        ),
+        (
+            "MeasureError::Refused",
+            Box::new(MeasureError::Refused {
+                what: "StartGait",
+                reply: meshworm_protocol::Uplink::Ack,
+            }),
+        ),
+        ("MeasureError::NoTruth", Box::new(MeasureError::NoTruth)),
+        (
+            "MeasureError::Fit",
+            Box::new(MeasureError::Fit {
+                key: "mesh.braid_turns",
+                why: "δ does not bracket 9.98 mm".into(),
+            }),
+        ),
         ("SimError::Physics", Box::new(sim_error())),
         (
             "SimError::TooManyChannels",
@@ -531,6 +557,7 @@ fn every_public_error_type_is_covered() {
         "CoilError",
         "StepFailure",
         "SceneError",
+        "MeasureError",
     ];
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let mut missing = Vec::new();
