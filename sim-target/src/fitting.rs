@@ -28,7 +28,7 @@
 
 use std::time::Duration;
 
-use meshworm_protocol::{Direction, Duty, Gait, Pulse, Request, TripReason, Uplink};
+use meshworm_protocol::{Duty, Gait, Pulse, Request, TripReason, Uplink};
 
 use crate::link::lock_sim;
 use crate::scene::Scene;
@@ -279,14 +279,9 @@ pub fn measure_gait(
 /// segments contracted at a time.
 pub fn paper_gait(wave_length: u8, cycles: u16) -> Gait {
     Gait {
-        waves: 1,
         wave_length,
-        segments: 5,
-        period_ms: 2500,
-        pulse_ms: 200,
-        duty: Duty::FULL,
-        direction: Direction::Forward,
         cycles: Some(cycles),
+        ..meshworm_protocol::gait::PAPER_SHORT_WAVE
     }
 }
 

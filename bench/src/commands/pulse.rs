@@ -10,9 +10,7 @@ use crate::cli::{DriveArgs, PulseArgs};
 use crate::target::{Target, summarize_events};
 use crate::{bail_usage, usage::usage};
 
-pub use crate::experiments::pulse::{
-    PulseRun, PulseSpec, check_channel, duty_for_current, full_scale_a, heat_limited_ms, run_pulse,
-};
+pub use crate::experiments::pulse::{PulseSpec, duty_for_current, full_scale_a, run_pulse};
 pub use crate::output::pulse::{pulse_json, pulse_table};
 
 /// The drive of a pulse from `--duty` / `--current-ma`.

@@ -10,6 +10,8 @@
 //! * [`timing`]: the part of a fit's uncertainty owed to estimated request times;
 //! * [`shard`]: split many model runs over a batch engine and merge the results;
 //! * [`track`]: marker-track CSV import;
+//! * [`pulse`], [`gait`], [`speed`], [`calibrate`], [`sweep`]: the bench experiments (one
+//!   pulse, a gait, a speed measurement, the optimal-pulse calibration, the Fig. 12 sweep);
 //! * [`accuracy`]: the integrators' work-precision report ([`peer`]: diffsol on the same ODE).
 
 pub mod accuracy;
@@ -26,6 +28,7 @@ pub mod residuals;
 pub mod scene_keys;
 pub mod shard;
 pub mod speed;
+pub mod sweep;
 pub mod timing;
 pub mod track;
 

@@ -3,9 +3,9 @@
 //! (f_obj against the pulse time, iterations marked) and the work-precision diagram (points
 //! labelled with their step size).
 
-use crate::commands::sweep::SweepResult;
 use crate::experiments::calibrate::CalibrationOutcome;
 use crate::experiments::pulse::PulseRun;
+use crate::experiments::sweep::SweepResult;
 
 use super::plot::{Chart, Figure, Series, axis_label};
 

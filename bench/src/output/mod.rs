@@ -14,6 +14,7 @@ pub mod pulse;
 pub mod replay;
 pub mod report;
 pub mod speed;
+pub mod sweep;
 pub mod table;
 
 use std::io::IsTerminal;

@@ -3,7 +3,7 @@
 //! sensitivity study). The command (`super`) renders what they measured.
 
 use anyhow::{Context as _, Result};
-use meshworm_protocol::{Direction, Duty, Gait};
+use meshworm_protocol::{Direction, Duty};
 
 use super::super::Context;
 use super::super::calibrate::{CalibrationOutcome, CalibrationPlan, run_calibration};
@@ -107,16 +107,16 @@ pub(super) struct CoilGeometryEnergy {
 
 fn gait_spec(segments: u8, wave_length: u8, cycles: u16, label: &str) -> GaitSpec {
     GaitSpec {
-        gait: Gait {
-            waves: 1,
+        gait: meshworm_protocol::gait::wave(
+            1,
             wave_length,
             segments,
-            period_ms: reference::PERIOD_MS,
-            pulse_ms: reference::PULSE_MS,
-            duty: Duty::FULL,
-            direction: Direction::Forward,
-            cycles: Some(cycles),
-        },
+            reference::PERIOD_MS,
+            reference::PULSE_MS,
+            Duty::FULL,
+            Direction::Forward,
+            Some(cycles),
+        ),
         settle_cycles: (cycles / 4).clamp(1, 2),
         telemetry_ms: 20,
         label: label.to_string(),
