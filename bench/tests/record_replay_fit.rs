@@ -352,10 +352,10 @@ fn sharded_fits_merge_to_the_unsharded_result_bit_for_bit() {
 }
 
 #[test]
-#[ignore = "fails since the issue-12 physics (note12_port.md): after the merge with issue 14 the pulses + gait fit recovers all three changed parameters (h 255.12 ± 0.21 vs 255.3, braid_turns 0.75347 ± 0.00025 vs 0.753825, radial stiffness 260.77 ± 0.24 vs 261; < 1.5 SE, seed 11), but the held-out part misses: a fit on the pulses alone replays the gait at 3.33 hall counts RMS against 3.42 with the paper scene (ratio 0.97, needs < 1/3); the 3.3 counts left are well above the 0.5-count hall noise: not investigated"]
 fn round_trip_over_the_pty_recovers_the_changed_parameters() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
+
     // the "board": paper with its uncertain parameters changed, and its own sensor noise
     let changes = [
         ("wire", "convection_w_m2k", 1.15),
@@ -468,7 +468,30 @@ fn round_trip_over_the_pty_recovers_the_changed_parameters() {
         "1",
     ]));
     check(&fitted(&out).0, "pulses + gait");
-    // 2. held out: fitted on the single-segment pulses only, the gait replays far better
+    // 2. held out: fitted on the single-segment pulses only, the gait replays far better.
+    // The gait ran on the board the sweep had just warmed, so it is replayed after the
+    // pulses (the fit's `--validate` and `replay --after` do so; replayed on a cold board even
+    // the true scene misses it by 3.6 counts RMS, note13_replay.md).
+    //
+    // What is compared is the part of the residual a scene can remove. The recorded board's
+    // hall noise (1.5 counts) and the replaying board's own (the paper's 0.5) leave a floor of
+    // ≈ √(1.5² + 0.5² + 2/12) ≈ 1.63 counts RMS that no scene goes below, above a third of the
+    // paper scene's ≈ 3.2 counts; so the floor is measured — the true parameters with the
+    // paper's sensor noise, replayed the same way — and the criterion is on the excess over it:
+    // the fitted scene's excess is under a third of the paper scene's.
+    let quiet_truth = changed_paper(dir.path(), "truth-quiet", &changes, "");
+    let out = run_ok(bench(dir.path()).args([
+        "--json",
+        &format!("--sim={quiet_truth}"),
+        "replay",
+        gait.to_str().unwrap(),
+        "--after",
+        pulses.to_str().unwrap(),
+    ]));
+    let r: Value = serde_json::from_str(&out).unwrap();
+    let floor = r["hall_vs_replayed"].as_array().unwrap().last().unwrap()["rms"]
+        .as_f64()
+        .unwrap();
     let out = run_ok(bench(&dir.path().join("held-out")).args([
         "--json",
         "--sim=paper",
@@ -487,12 +510,20 @@ fn round_trip_over_the_pty_recovers_the_changed_parameters() {
     let v = &validation[0];
     let before = v["start_scene"]["vs_replayed"]["rms"].as_f64().unwrap();
     let after = v["fitted_scene"]["vs_replayed"]["rms"].as_f64().unwrap();
+    let excess = |rms: f64| (rms * rms - floor * floor).max(0.0).sqrt();
     eprintln!(
-        "held out gait: hall RMS {before:.3} counts with paper, {after:.3} fitted (ratio {:.3})",
-        after / before
+        "held out gait: hall RMS {before:.3} counts with paper, {after:.3} fitted, {floor:.3} \
+         true parameters (the floor); excess over the floor {:.3} vs {:.3} (ratio {:.3})",
+        excess(before),
+        excess(after),
+        excess(after) / excess(before)
     );
     assert!(
-        after < before / 3.0,
-        "held-out gait: {after} vs {before} (seed {seed})"
+        floor < before && after < before,
+        "held-out gait: paper {before}, fitted {after}, truth {floor} (seed {seed})"
+    );
+    assert!(
+        excess(after) < excess(before) / 3.0,
+        "held-out gait: excess over the floor {floor}: fitted {after} vs paper {before} (seed {seed})"
     );
 }

@@ -17,9 +17,9 @@ use crate::experiments::residuals::{Against, HallToRadius, hall_residuals};
 use crate::experiments::shard::{
     self, InfrastructureFailed, ModelRunFailed, SHARD_FORMAT, ShardFile,
 };
-use crate::experiments::{replay_recording, scene_keys};
+use crate::experiments::{replay_after, scene_keys};
 use crate::output::fit as render;
-use crate::record::reader::{self, Recording};
+use crate::record::reader::{self, Recording, Session};
 use crate::target::load_scene;
 
 /// `fit` options.
@@ -386,18 +386,54 @@ fn start_scene(spec: &Value) -> Result<Scene> {
     Scene::from_toml(text, "the fit's start scene").map_err(infra)
 }
 
-/// Held-out residuals: each file replayed with the start scene and the fitted one.
+/// The fit's own recordings, read again from the paths its spec names, if they are still there
+/// and unchanged (their hashes): the history a held-out session ran after. `None`, with a
+/// note, if any is missing or changed (a merge on another machine).
+fn fit_history(ctx: &Context, spec: &Value) -> Option<Vec<Recording>> {
+    let listed = spec["recordings"].as_array()?;
+    let mut out = Vec::with_capacity(listed.len());
+    for r in listed {
+        let file = r["file"].as_str()?;
+        match reader::read(std::path::Path::new(file)) {
+            Ok(rec) if r["hash"].as_str() == Some(rec.hash.as_str()) => out.push(rec),
+            _ => {
+                ctx.out.note(format!(
+                    "validation: the fit's recording {file} is missing or changed; held-out \
+                     sessions replay from a fresh board, without the history before them"
+                ));
+                return None;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// Held-out residuals: each file replayed with the start and the fitted scene, each of its
+/// sessions after the fit's sessions that ran before it on the same board (a board's thermal
+/// state carries over: a gait after a pulse sweep starts on a warm mesh), with the fit's model
+/// runs' stops.
 fn validate_on(ctx: &Context, spec: &Value, fitted: &Scene, files: &[PathBuf]) -> Result<Value> {
     if files.is_empty() {
         return Ok(Value::Null);
     }
     let start = start_scene(spec)?;
-    let options = ReplayOptions::default();
+    let history_files = fit_history(ctx, spec).unwrap_or_default();
+    let history: Vec<&Session> = history_files
+        .iter()
+        .flat_map(|r| r.sessions.iter())
+        .collect();
+    let options = ReplayOptions {
+        stop_every: spec["options"]["stop_every_ms"]
+            .as_f64()
+            .filter(|m| m.is_finite() && *m > 0.0)
+            .map(|m| std::time::Duration::from_secs_f64(m / 1000.0)),
+        ..ReplayOptions::default()
+    };
     let mut out = Vec::new();
     for f in files {
         let recording = reader::read(f).map_err(infra)?;
         let one = |scene: &Scene| -> Result<Value> {
-            let replays = replay_recording(&recording, Some(scene), &options)
+            let replays = replay_after(&history, &recording, scene, &options)
                 .map_err(|e| ModelRunFailed(e.to_string()))?;
             let law = HallToRadius::of(scene);
             let hall: Vec<_> = replays.iter().flat_map(|r| r.hall.iter()).collect();
@@ -415,6 +451,7 @@ fn validate_on(ctx: &Context, spec: &Value, fitted: &Scene, files: &[PathBuf]) -
         };
         out.push(json!({
             "file": f.display().to_string(),
+            "after_history_sessions": history.len(),
             "start_scene": before,
             "fitted_scene": after,
             "rms_ratio_vs_replayed": ratio("vs_replayed"),

@@ -1,6 +1,8 @@
 //! `replay FILE [--sim SCENE]`: re-issue a recording's requests to the emulator at the
 //! recorded device times and compare (hall readings, telemetry, replies, safety trips);
-//! `--summary` prints the file's channels and message counts instead.
+//! `--summary` prints the file's channels and message counts instead. `--after FILE…` replays
+//! those recordings' sessions first, as the history of the same board (a gait recorded after
+//! a pulse sweep on one board starts from the board the sweep left), and reports `FILE`'s only.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -33,6 +35,10 @@ pub struct ReplayArgs {
     /// Also stop the emulator every this many ms of board time (as a served emulator is).
     #[arg(long, value_name = "MS")]
     pub stop_every_ms: Option<f64>,
+    /// Recordings made before FILE on the same board: their sessions are replayed first (the
+    /// board's history), and only FILE's are compared.
+    #[arg(long, value_name = "EARLIER", num_args = 1..)]
+    pub after: Vec<PathBuf>,
 }
 
 /// Runs `replay`.
@@ -73,9 +79,25 @@ pub fn run(ctx: &Context, args: &ReplayArgs) -> Result<()> {
         recording.sessions.len(),
         args.file.display()
     ));
-    let replays = crate::experiments::replay_recording(&recording, scene.as_ref(), &options)
-        .map_err(|e| ModelRunFailed(e.to_string()))
-        .with_context(|| format!("replaying {}", args.file.display()))?;
+    let replays = if args.after.is_empty() {
+        crate::experiments::replay_recording(&recording, scene.as_ref(), &options)
+    } else {
+        let earlier: Vec<reader::Recording> = args
+            .after
+            .iter()
+            .map(|f| reader::read(f).map_err(|e| InfrastructureFailed(e.to_string())))
+            .collect::<Result<_, _>>()?;
+        let history: Vec<&reader::Session> =
+            earlier.iter().flat_map(|r| r.sessions.iter()).collect();
+        let first = recording.sessions.first();
+        match first.map(|s| crate::experiments::scene_for(s, scene.as_ref())) {
+            Some(Ok(on)) => crate::experiments::replay_after(&history, &recording, &on, &options),
+            Some(Err(e)) => Err(e),
+            None => Ok(Vec::new()),
+        }
+    }
+    .map_err(|e| ModelRunFailed(e.to_string()))
+    .with_context(|| format!("replaying {}", args.file.display()))?;
     let scene_for_law = match &scene {
         Some(s) => Some(s.clone()),
         None => recording

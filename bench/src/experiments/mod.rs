@@ -122,3 +122,43 @@ pub fn replay_recording(
     all.sort_by_key(|r| r.session);
     Ok(all)
 }
+
+/// Replays the sessions of `held_out` on `scene`, each after the `history` sessions that ran
+/// on the same board before it ([`board_chains`]): a gait recorded on a board that a pulse
+/// sweep had just warmed is predicted from that warm board, not from a cold one. Only the
+/// held-out sessions' replays are returned (in session order); the history is replayed to
+/// bring the emulator to the state the recorded board was in.
+///
+/// # Errors
+/// The first chain that fails.
+pub fn replay_after(
+    history: &[&Session],
+    held_out: &Recording,
+    scene: &Scene,
+    options: &ReplayOptions,
+) -> Result<Vec<SessionReplay>, ReplayError> {
+    let is_held_out = |s: &Session| held_out.sessions.iter().any(|h| std::ptr::eq(h, s));
+    let all = history
+        .iter()
+        .copied()
+        .filter(|s| !is_held_out(s))
+        .chain(held_out.sessions.iter());
+    let chains: Vec<Vec<&Session>> = board_chains(all)
+        .into_iter()
+        .filter(|c| c.iter().any(|s| is_held_out(s)))
+        .collect();
+    let runs: Vec<Vec<(bool, SessionReplay)>> = chains
+        .par_iter()
+        .map(|chain| {
+            let replays = replay_chain(chain, scene, options)?;
+            Ok(chain.iter().map(|s| is_held_out(s)).zip(replays).collect())
+        })
+        .collect::<Result<_, ReplayError>>()?;
+    let mut out: Vec<SessionReplay> = runs
+        .into_iter()
+        .flatten()
+        .filter_map(|(held, r)| held.then_some(r))
+        .collect();
+    out.sort_by_key(|r| r.session);
+    Ok(out)
+}
