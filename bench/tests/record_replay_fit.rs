@@ -455,7 +455,9 @@ fn round_trip_over_the_pty_recovers_the_changed_parameters() {
             );
         }
     };
-    // 1. pulses and gait, with the camera track: every changed parameter back
+    // 1. pulses and gait, with the camera track: every changed parameter back. Four starts:
+    // from paper itself LM can stop in a local minimum (h ≈ 180, braid_turns ≈ 0.83, radial
+    // stiffness ≈ 520 N/m, cost ≈ 4.2e5 against ≈ 1.1e4 at the truth; note13_replay.md)
     let out = run_ok(bench(&dir.path().join("fit")).args([
         "--json",
         "--sim=paper",
@@ -466,6 +468,8 @@ fn round_trip_over_the_pty_recovers_the_changed_parameters() {
         params,
         "--stop-every-ms",
         "1",
+        "--starts",
+        "4",
     ]));
     check(&fitted(&out).0, "pulses + gait");
     // 2. held out: fitted on the single-segment pulses only, the gait replays far better.
