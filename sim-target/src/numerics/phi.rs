@@ -57,7 +57,8 @@ impl C {
         }
     }
     fn abs(self) -> f64 {
-        self.re.hypot(self.im)
+        // the φ-functions' arguments are far from overflow (‖h·J‖ < 2^1024)
+        (self.re * self.re + self.im * self.im).sqrt()
     }
     fn exp(self) -> C {
         let m = self.re.exp();
@@ -94,6 +95,12 @@ const SERIES_TERMS: usize = 15;
 /// the recurrence upwards (dividing by `|z| ≥ 1`: stable).
 fn phis_c(z: C) -> [C; PHI_MAX + 1] {
     let mut out = [C::real(0.0); PHI_MAX + 1];
+    if z.im == 0.0 {
+        for (o, v) in out.iter_mut().zip(phis_real(z.re)) {
+            *o = C::real(v);
+        }
+        return out;
+    }
     if z.abs() < 1.0 {
         let mut sum = C::real(0.0);
         for j in (0..SERIES_TERMS).rev() {
@@ -273,8 +280,239 @@ pub fn phi_table<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
             let phi1_half = combine(z, ch[1].0, 0.5 * ch[1].1);
             PhiTable { phi, phi1_half }
         }
+        3 => {
+            let mut z3 = [[0.0; 3]; 3];
+            for (dst, src) in z3.iter_mut().zip(z) {
+                dst.copy_from_slice(src);
+            }
+            match phi_table_3x3(&z3) {
+                Some(t3) => {
+                    let mut phi = [[[0.0; N]; N]; PHI_MAX + 1];
+                    for (dst, src) in phi.iter_mut().zip(&t3.phi) {
+                        for (d, s) in dst.iter_mut().zip(src) {
+                            d.copy_from_slice(s);
+                        }
+                    }
+                    let mut phi1_half = [[0.0; N]; N];
+                    for (d, s) in phi1_half.iter_mut().zip(&t3.phi1_half) {
+                        d.copy_from_slice(s);
+                    }
+                    PhiTable { phi, phi1_half }
+                }
+                None => phi_table_squaring(z),
+            }
+        }
         _ => phi_table_squaring(z),
     }
+}
+
+/// The 3×3 table in closed form (a few products, where scaling and squaring needs up to
+/// fifteen for the series and six per doubling): `φ_k(Z) = a_k·I + b_k·Z + c_k·Z²`, the coefficients of the polynomial that
+/// interpolates `φ_k` at the eigenvalues `μ₁, μ₂, μ₃` (Newton's divided differences; real for
+/// a real `Z`). The eigenvalues: the real root of the characteristic polynomial of largest
+/// magnitude by the trigonometric/Cardano formula, polished by Newton's method, and the other
+/// two from the deflated quadratic (product and sum from the invariants, no cancellation).
+///
+/// `None` (the caller squares instead) for clustered eigenvalues (the divided differences would cancel), for a non-finite `Z`, and
+/// where the table fails its own check: the recurrence `Z·φ_{k+1} + I/k! = φ_k` for k = 0, 3,
+/// to rounding of the size of `‖Z‖` (a wrong eigenvalue breaks it; `φ₁(Z/2)` comes from the
+/// same eigenvalues, halved).
+fn phi_table_3x3(z: &[[f64; 3]; 3]) -> Option<PhiTable<3>> {
+    let norm = (0..3)
+        .map(|j| (0..3).map(|i| z[i][j].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    if !norm.is_finite() {
+        return None;
+    }
+    let mu = eigenvalues_3x3(z)?;
+    let scale = 1.0_f64.max(mu[0].abs()).max(mu[1].abs()).max(mu[2].abs());
+    // μ₃ = mu[2] the deflation root; μ₁, μ₂ the quadratic's pair. Dividing the second
+    // difference by μ₁ − μ₃ needs the pair apart from μ₃.
+    if mu[0].sub(mu[2]).abs() <= 1e-3 * scale || mu[1].sub(mu[2]).abs() <= 1e-3 * scale {
+        return None;
+    }
+    let z2 = matmul(z, z);
+    let table_at = |m: [C; 3], s: f64, upto: usize| -> [[[f64; 3]; 3]; PHI_MAX + 1] {
+        let c = interpolation_3(m);
+        let mut out = [[[0.0; 3]; 3]; PHI_MAX + 1];
+        for (k, o) in out.iter_mut().enumerate().take(upto + 1) {
+            let (a, b, cc) = c[k];
+            for i in 0..3 {
+                for j in 0..3 {
+                    let id = if i == j { a } else { 0.0 };
+                    o[i][j] = id + b * s * z[i][j] + cc * s * s * z2[i][j];
+                }
+            }
+        }
+        out
+    };
+    let phi = table_at(mu, 1.0, PHI_MAX);
+    let half = table_at(
+        [mu[0].scale(0.5), mu[1].scale(0.5), mu[2].scale(0.5)],
+        0.5,
+        1,
+    );
+    let size = |m: &[[f64; 3]; 3]| m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+    let check = |phi: &[[[f64; 3]; 3]; PHI_MAX + 1], s: f64, ks: &[usize]| -> bool {
+        ks.iter().all(|&k| {
+            let zp = matmul(z, &phi[k + 1]);
+            let bound = 1e-12 * (1.0 + s * norm) * (1.0 + size(&phi[k]) + s * size(&zp));
+            (0..3).all(|i| {
+                (0..3).all(|j| {
+                    let id = if i == j { inv_factorial(k) } else { 0.0 };
+                    let r = s * zp[i][j] + id - phi[k][i][j];
+                    r.is_finite() && r.abs() <= bound
+                })
+            })
+        })
+    };
+    if !check(&phi, 1.0, &[0, 3]) {
+        return None;
+    }
+    Some(PhiTable {
+        phi,
+        phi1_half: half[1],
+    })
+}
+
+/// `(a_k, b_k, c_k)` with `p_k(x) = a_k + b_k·x + c_k·x²` interpolating `φ_k` at `m` (the
+/// real parts: the polynomial is real for a real or conjugate-symmetric `m`). `m[0]`, `m[1]`
+/// may be close or equal (their difference by the derivative at the midpoint); each must be
+/// apart from `m[2]`.
+fn interpolation_3(m: [C; 3]) -> [(f64, f64, f64); PHI_MAX + 1] {
+    if m.iter().all(|x| x.im == 0.0) {
+        return interpolation_3_real([m[0].re, m[1].re, m[2].re]);
+    }
+    let f = [phis_c(m[0]), phis_c(m[1]), phis_c(m[2])];
+    let f0 = f[0];
+    let d12 = divdiff_c(m[0], m[1], &f[0], &f[1]);
+    let d23 = divdiff_c(m[1], m[2], &f[1], &f[2]);
+    let gap13 = m[0].sub(m[2]);
+    let sum12 = m[0].add(m[1]);
+    let prod12 = m[0].mul(m[1]);
+    let mut out = [(0.0, 0.0, 0.0); PHI_MAX + 1];
+    for (k, o) in out.iter_mut().enumerate() {
+        // f[μ₁, μ₂, μ₃] = (f[μ₁, μ₂] − f[μ₂, μ₃])/(μ₁ − μ₃)
+        let c = d12[k].sub(d23[k]).div(gap13);
+        let b = d12[k].sub(c.mul(sum12));
+        let a = f0[k].sub(m[0].mul(d12[k])).add(c.mul(prod12));
+        *o = (a.re, b.re, c.re);
+    }
+    out
+}
+
+/// [`interpolation_3`] for real points, in real arithmetic.
+fn interpolation_3_real(m: [f64; 3]) -> [(f64, f64, f64); PHI_MAX + 1] {
+    let f = [phis_real(m[0]), phis_real(m[1]), phis_real(m[2])];
+    let divdiff = |i: usize, j: usize| -> [f64; PHI_MAX + 1] {
+        let gap = m[i] - m[j];
+        if gap.abs() <= 1e-7 * 1.0_f64.max(m[i].abs()).max(m[j].abs()) {
+            return dphis_c(C::real(0.5 * (m[i] + m[j]))).map(|v| v.re);
+        }
+        let mut out = [0.0; PHI_MAX + 1];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (f[i][k] - f[j][k]) / gap;
+        }
+        out
+    };
+    let d12 = divdiff(0, 1);
+    let d23 = divdiff(1, 2);
+    let inv13 = 1.0 / (m[0] - m[2]);
+    let (sum12, prod12) = (m[0] + m[1], m[0] * m[1]);
+    let mut out = [(0.0, 0.0, 0.0); PHI_MAX + 1];
+    for (k, o) in out.iter_mut().enumerate() {
+        let c = (d12[k] - d23[k]) * inv13;
+        *o = (f[0][k] - m[0] * d12[k] + c * prod12, d12[k] - c * sum12, c);
+    }
+    out
+}
+
+/// `φ_k[x, y]` for k = 0..=5 at complex points from `a = φ(x)`, `b = φ(y)`, by the
+/// derivative at the midpoint where the two are close (within 1e-7 of their size: the error of that is below rounding of the
+/// difference quotient).
+fn divdiff_c(x: C, y: C, a: &[C; PHI_MAX + 1], b: &[C; PHI_MAX + 1]) -> [C; PHI_MAX + 1] {
+    let gap = x.sub(y);
+    let scale = 1.0_f64.max(x.abs()).max(y.abs());
+    if gap.abs() <= 1e-7 * scale {
+        return dphis_c(x.add(y).scale(0.5));
+    }
+    let mut out = [C::real(0.0); PHI_MAX + 1];
+    for k in 0..=PHI_MAX {
+        out[k] = a[k].sub(b[k]).div(gap);
+    }
+    out
+}
+
+/// The eigenvalues of a 3×3 `[μ₁, μ₂, μ₃]`: `μ₃` real (the characteristic polynomial's real
+/// root of largest magnitude, polished by Newton's method), `μ₁, μ₂` the roots of the
+/// deflated quadratic. `None` if the invariants are not finite or the polish fails.
+fn eigenvalues_3x3(z: &[[f64; 3]; 3]) -> Option<[C; 3]> {
+    // λ³ − p·λ² + q·λ − r
+    let p = z[0][0] + z[1][1] + z[2][2];
+    let q = z[0][0] * z[1][1] - z[0][1] * z[1][0] + z[0][0] * z[2][2] - z[0][2] * z[2][0]
+        + z[1][1] * z[2][2]
+        - z[1][2] * z[2][1];
+    let r = z[0][0] * (z[1][1] * z[2][2] - z[1][2] * z[2][1])
+        - z[0][1] * (z[1][0] * z[2][2] - z[1][2] * z[2][0])
+        + z[0][2] * (z[1][0] * z[2][1] - z[1][1] * z[2][0]);
+    if !(p.is_finite() && q.is_finite() && r.is_finite()) {
+        return None;
+    }
+    // depressed cubic x³ + P·x + Q with λ = x + p/3
+    let shift = p / 3.0;
+    let big_p = q - p * p / 3.0;
+    let big_q = -2.0 * p * p * p / 27.0 + p * q / 3.0 - r;
+    let disc = 0.25 * big_q * big_q + big_p * big_p * big_p / 27.0;
+    let mut root = if disc <= 0.0 && big_p < 0.0 {
+        // three real roots: the one of largest magnitude
+        // x_j = m·cos(θ − 2πj/3), θ ∈ [0, π/3]: x₀ the largest, x₂ the smallest; the root of
+        // largest magnitude is x₀ + p/3 or x₂ + p/3 as the shift is positive or negative
+        let m = 2.0 * (-big_p / 3.0).sqrt();
+        let arg = (3.0 * big_q / (big_p * m)).clamp(-1.0, 1.0);
+        let theta = arg.acos() / 3.0;
+        if shift >= 0.0 {
+            m * theta.cos() + shift
+        } else {
+            m * (theta + 2.0 * std::f64::consts::FRAC_PI_3).cos() + shift
+        }
+    } else {
+        let s = disc.max(0.0).sqrt();
+        (-0.5 * big_q + s).cbrt() + (-0.5 * big_q - s).cbrt() + shift
+    };
+    let poly = |x: f64| ((x - p) * x + q) * x - r;
+    let dpoly = |x: f64| (3.0 * x - 2.0 * p) * x + q;
+    for _ in 0..4 {
+        let d = dpoly(root);
+        if d == 0.0 || !d.is_finite() {
+            break;
+        }
+        let step = poly(root) / d;
+        if !step.is_finite() {
+            return None;
+        }
+        root -= step;
+        if step.abs() <= 1e-15 * root.abs() {
+            break;
+        }
+    }
+    if !root.is_finite() {
+        return None;
+    }
+    // the other two: product r/μ₃; sum from q = μ₁μ₂ + μ₃(μ₁ + μ₂) where μ₃ dominates, from
+    // the trace otherwise
+    let (prod, sum) = if root == 0.0 {
+        (q, p)
+    } else {
+        let prod = r / root;
+        let sum = if root.abs() >= (p - root).abs() {
+            (q - prod) / root
+        } else {
+            p - root
+        };
+        (prod, sum)
+    };
+    let (m1, m2) = eigenvalues_2x2(sum, prod);
+    Some([m1, m2, C::real(root)])
 }
 
 /// Any size, on the stack: scaling and squaring of the φ-functions themselves. With
@@ -638,6 +876,65 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn three_by_three_closed_form_matches_the_augmented_exponential() {
+        // coil-like Jacobians (h·J of [T, Tₘ, ξ] with rate kinetics) over step sizes and rate
+        // constants, plus a complex pair and a near-double thermal pair; each must take the
+        // closed form and agree with the oracle
+        let mut cases = vec![
+            [[-0.2, 3.0, 0.0], [-3.0, -0.1, 0.0], [0.0, 0.0, -9.0]],
+            [[-1.0, 1e-9, 0.3], [0.0, -1.0, 0.0], [0.0, 0.0, -40.0]],
+        ];
+        for &k in &[5e4, 1e6, 1e7] {
+            for &h in &[1e-5, 1e-4, 1e-3, 1e-2, 0.1] {
+                let j = [
+                    [-0.9, 0.3, -0.04 * k],
+                    [0.6, -1.2, 0.0],
+                    [1e-2 * k, 0.0, -k],
+                ];
+                let mut z = j;
+                for row in z.iter_mut() {
+                    for v in row.iter_mut() {
+                        *v *= h;
+                    }
+                }
+                cases.push(z);
+            }
+        }
+        for z in cases {
+            let t = phi_table_3x3(&z).unwrap_or_else(|| panic!("no closed form for {z:?}"));
+            let g = phi_table_general(&z);
+            for k in 0..=PHI_MAX {
+                let scale = g.phi[k]
+                    .iter()
+                    .flatten()
+                    .map(|v| v.abs())
+                    .fold(0.0, f64::max);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let (a, b) = (t.phi[k][i][j], g.phi[k][i][j]);
+                        assert!(
+                            (a - b).abs() < 1e-9 * (1.0 + scale),
+                            "{z:?} k={k} ({i},{j}): {a} vs {b}"
+                        );
+                    }
+                }
+            }
+            for i in 0..3 {
+                for j in 0..3 {
+                    let (a, b) = (t.phi1_half[i][j], g.phi1_half[i][j]);
+                    assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{z:?}: {a} vs {b}");
+                }
+            }
+        }
+        // clustered (or not finite): left to scaling and squaring
+        assert!(phi_table_3x3(&[[-0.1, 0.0, 0.0], [0.0, -0.1, 0.0], [0.0, 0.0, -0.1]]).is_none());
+        assert!(phi_table_3x3(&[[-3.0, 0.0, 0.0], [0.0, -3.0, 0.0], [0.0, 0.0, -3.0]]).is_none());
+        assert!(
+            phi_table_3x3(&[[f64::NAN, 0.0, 0.0], [0.0, -3.0, 0.0], [0.0, 0.0, -3.0]]).is_none()
+        );
     }
 
     #[test]

@@ -155,7 +155,9 @@ fn crossing_time(v0: f64, v1: f64, limit: f64, h: f64) -> f64 {
     if t.is_finite() { t.clamp(0.0, h) } else { h }
 }
 
-/// Maximum of a function that rises then falls on `[0, h]` (golden section) and where.
+/// Maximum of a function that rises then falls on `[0, h]` (golden section) and where: the
+/// place to 1e-7 of the step, so the value to ≈ 1e-14 of its curvature scale (the value is
+/// flat at the maximum).
 fn golden_max(f: &dyn Fn(f64) -> f64, h: f64) -> (f64, f64) {
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut a, mut b) = (0.0, h);
@@ -176,7 +178,7 @@ fn golden_max(f: &dyn Fn(f64) -> f64, h: f64) -> (f64, f64) {
             x2 = a + g * (b - a);
             f2 = f(x2);
         }
-        if b - a <= 1e-12 * h.max(1e-300) {
+        if b - a <= 1e-7 * h.max(1e-300) {
             break;
         }
     }
