@@ -26,8 +26,9 @@
 //! `(φ_k(Z)·a, h·G·φ_{k+1}(Z)·a + b/k!)`; so the quadratures are exact on linear problems too
 //! (the thermal-only energy balance closes to rounding) and of order 4 otherwise.
 //!
-//! Each step costs one `f` + `J` at `y₀` (shared with the previous step's end), two `f` at the
-//! stages and the φ-functions of one small matrix.
+//! Each step costs one `f` + `J` at `y₀` (shared with the previous step's end), one combined
+//! `f` + `q` evaluation at each of the two stages ([`SmallOde::rhs_quadrature`]), `q` at `y₀`
+//! and the φ-functions of one small matrix.
 
 use super::ode::{Lag, SmallOde};
 use super::phi::{PhiTable, apply, phi_table, shifted_table};
@@ -143,13 +144,13 @@ where
     let (q0, g) = ode.quadrature(y0);
     // stage 2
     let u2 = axpy(0.5 * h, &apply(&t.phi1_half, f0), y0);
-    let f2 = ode.rhs(&u2);
+    let (f2, q2) = ode.rhs_quadrature(&u2);
     let d2 = remainder(&f2, f0, jac, &u2, y0);
     // stage 3
     let p1f = apply(&t.phi[1], f0);
     let f0d2 = axpy(1.0, &d2, f0);
     let u3 = axpy(h, &apply(&t.phi[1], &f0d2), y0);
-    let f3 = ode.rhs(&u3);
+    let (f3, q3) = ode.rhs_quadrature(&u3);
     let d3 = remainder(&f3, f0, jac, &u3, y0);
     let c3 = lin(16.0, &d2, -2.0, &d3);
     let c4 = lin(-48.0, &d2, 12.0, &d3);
@@ -162,8 +163,6 @@ where
         error[i] = h * p4[i];
     }
     // quadratures (block-triangular augmented φ-functions)
-    let (q2, _) = ode.quadrature(&u2);
-    let (q3, _) = ode.quadrature(&u3);
     let dq2 = q_remainder(&q2, &q0, &g, &u2, y0);
     let dq3 = q_remainder(&q3, &q0, &g, &u3, y0);
     let a1 = grad_apply(&g, &apply(&t.phi[2], f0));
@@ -344,21 +343,17 @@ pub fn rk4<O, const N: usize, const Q: usize>(ode: &O, y0: &[f64; N], h: f64) ->
 where
     O: SmallOde<N, Q> + ?Sized,
 {
-    let k1 = ode.rhs(y0);
+    let (k1, q1) = ode.rhs_quadrature(y0);
     let y2 = axpy(0.5 * h, &k1, y0);
-    let k2 = ode.rhs(&y2);
+    let (k2, q2) = ode.rhs_quadrature(&y2);
     let y3 = axpy(0.5 * h, &k2, y0);
-    let k3 = ode.rhs(&y3);
+    let (k3, q3) = ode.rhs_quadrature(&y3);
     let y4 = axpy(h, &k3, y0);
-    let k4 = ode.rhs(&y4);
+    let (k4, q4) = ode.rhs_quadrature(&y4);
     let mut y = *y0;
     for i in 0..N {
         y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
-    let (q1, _) = ode.quadrature(y0);
-    let (q2, _) = ode.quadrature(&y2);
-    let (q3, _) = ode.quadrature(&y3);
-    let (q4, _) = ode.quadrature(&y4);
     let mut dq = [0.0; Q];
     for i in 0..Q {
         dq[i] = h / 6.0 * (q1[i] + 2.0 * q2[i] + 2.0 * q3[i] + q4[i]);

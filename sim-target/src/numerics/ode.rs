@@ -82,6 +82,12 @@ pub trait SmallOde<const N: usize, const Q: usize> {
     fn rhs_jacobian(&self, y: &[f64; N]) -> ([f64; N], [[f64; N]; N]);
     /// Quadrature integrands `q(y)` and their gradients `∂q/∂y`.
     fn quadrature(&self, y: &[f64; N]) -> ([f64; Q], [[f64; N]; Q]);
+    /// `f(y)` and the quadrature integrands `q(y)` at one state: what a step needs at each of
+    /// its stage points. The default calls [`SmallOde::rhs`] and [`SmallOde::quadrature`]; a
+    /// model whose two share their work (the coil's hysteron) evaluates it once.
+    fn rhs_quadrature(&self, y: &[f64; N]) -> ([f64; N], [f64; Q]) {
+        (self.rhs(y), self.quadrature(y).0)
+    }
     /// A passive lag driven by the state, if the model has one (default: none).
     fn lag(&self) -> Option<Lag<N>> {
         None

@@ -208,14 +208,24 @@ fn combine<const N: usize>(z: &[[f64; N]; N], a: f64, b: f64) -> [[f64; N]; N] {
 }
 
 /// Interpolation coefficients `(a_k, b_k)` with `φ_k(Z) = a_k·I + b_k·Z` for a 2×2 `Z` with
-/// trace `tr` and determinant `det`.
-fn coefficients_2x2(tr: f64, det: f64) -> [(f64, f64); PHI_MAX + 1] {
-    let half = 0.5 * tr;
-    let (l1, l2) = eigenvalues_2x2(tr, det);
-    let scale = 1.0_f64.max(l1.abs()).max(l2.abs());
-    let gap = l1.sub(l2);
+/// half trace `half` and eigenvalues `(l1, l2)`: real arithmetic for two distinct real
+/// eigenvalues (the coil's `[T, Tₘ]` Jacobian, whose off-diagonal entries share their sign),
+/// complex otherwise.
+fn coefficients_from(half: f64, (l1, l2): (C, C)) -> [(f64, f64); PHI_MAX + 1] {
+    let real = l1.im == 0.0 && l2.im == 0.0;
+    let (scale, gap) = if real {
+        let gap = l1.re - l2.re;
+        (1.0_f64.max(l1.re.abs()).max(l2.re.abs()), C::real(gap))
+    } else {
+        (1.0_f64.max(l1.abs()).max(l2.abs()), l1.sub(l2))
+    };
+    let close = if real {
+        gap.re.abs() <= 1e-7 * scale
+    } else {
+        gap.abs() <= 1e-7 * scale
+    };
     let mut out = [(0.0, 0.0); PHI_MAX + 1];
-    if gap.abs() <= 1e-7 * scale {
+    if close {
         // (near-)double eigenvalue m: f(Z) ≈ f(m)·I + f′(m)·(Z − m·I)
         let m = C::real(half);
         let f = phis_c(m);
@@ -223,6 +233,14 @@ fn coefficients_2x2(tr: f64, det: f64) -> [(f64, f64); PHI_MAX + 1] {
         for k in 0..=PHI_MAX {
             let b = d[k].re;
             out[k] = (f[k].re - half * b, b);
+        }
+    } else if real {
+        let (x1, x2) = (l1.re, l2.re);
+        let f1 = phis_real(x1);
+        let f2 = phis_real(x2);
+        for k in 0..=PHI_MAX {
+            let b = (f1[k] - f2[k]) / gap.re;
+            out[k] = (f2[k] - x2 * b, b);
         }
     } else {
         let f1 = phis_c(l1);
@@ -263,13 +281,14 @@ pub fn phi_table<const N: usize>(z: &[[f64; N]; N]) -> PhiTable<N> {
         2 => {
             let tr = z[0][0] + z[1][1];
             let det = z[0][0] * z[1][1] - z[0][1] * z[1][0];
-            let c = coefficients_2x2(tr, det);
+            let (l1, l2) = eigenvalues_2x2(tr, det);
+            let c = coefficients_from(0.5 * tr, (l1, l2));
             let mut phi = [[[0.0; N]; N]; PHI_MAX + 1];
             for (k, m) in phi.iter_mut().enumerate() {
                 *m = combine(z, c[k].0, c[k].1);
             }
-            // Z/2: φ(Z/2) = a·I + b·(Z/2)
-            let ch = coefficients_2x2(0.5 * tr, 0.25 * det);
+            // Z/2: φ(Z/2) = a·I + b·(Z/2), its eigenvalues halved (exactly)
+            let ch = coefficients_from(0.25 * tr, (l1.scale(0.5), l2.scale(0.5)));
             let phi1_half = combine(z, ch[1].0, 0.5 * ch[1].1);
             PhiTable { phi, phi1_half }
         }

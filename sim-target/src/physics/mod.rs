@@ -148,6 +148,8 @@ pub struct World {
     scanned_to: f64,
     xis: Vec<f64>,
     radii_before: Vec<f64>,
+    /// Scratch: each coil's pending step end as a knot, while the mechanics catches up.
+    tails: Vec<Option<Knot>>,
     counters: Counters,
     ambient_c: f64,
     view: RefCell<Option<View>>,
@@ -263,6 +265,7 @@ impl World {
             scanned_to: 0.0,
             xis,
             radii_before,
+            tails: Vec::new(),
             counters: Counters::default(),
             ambient_c: ambient,
             view: RefCell::new(None),
@@ -433,10 +436,13 @@ impl World {
             self.scanned_to = until;
             return Ok(());
         }
+        // the steps running ahead do not change while the mechanics catches up
+        self.tails.clear();
+        self.tails
+            .extend(self.coils.iter().map(|c| wire.pending_knot(c)));
         loop {
             let mut first: Option<f64> = None;
-            for (i, (k, c)) in self.knots.iter().zip(&self.coils).enumerate() {
-                let tail = wire.pending_knot(c);
+            for (i, (k, &tail)) in self.knots.iter().zip(&self.tails).enumerate() {
                 let reference = self.solved_xis[i];
                 if let Some(t) = sync::first_departure(
                     k,
@@ -453,8 +459,8 @@ impl World {
             let Some(te) = first else {
                 break;
             };
-            for (i, (k, c)) in self.knots.iter().zip(&self.coils).enumerate() {
-                self.xis[i] = sync::fraction_at(k, wire.pending_knot(c), te);
+            for (i, (k, &tail)) in self.knots.iter().zip(&self.tails).enumerate() {
+                self.xis[i] = sync::fraction_at(k, tail, te);
             }
             solve_mechanics_at(
                 MechanicsParts {

@@ -40,6 +40,41 @@ fn hermite(a: &Knot, b: &Knot, t: f64) -> f64 {
     v.clamp(0.0, 1.0)
 }
 
+/// The fraction on one interval between consecutive knot times: what [`fraction_at`] gives
+/// for every `t` strictly inside it, evaluated without scanning the knots.
+#[derive(Clone, Copy)]
+enum Piece<'a> {
+    /// The Hermite interpolant between two knots.
+    Cubic(&'a Knot, &'a Knot),
+    /// A constant (before the first knot, beyond the last, or between knots at one instant).
+    Constant(f64),
+}
+
+impl Piece<'_> {
+    /// The piece of the interval `(left, right)` (no knot time strictly inside): the last knot
+    /// at or before `left` and the first at or after `right`, as [`fraction_at`] picks them.
+    fn of<'a>(knots: &'a [Knot], tail: Option<&'a Knot>, left: f64, right: f64) -> Piece<'a> {
+        let mut prev: Option<&Knot> = None;
+        for k in knots.iter().chain(tail) {
+            if k.t >= right && k.t > left {
+                return match prev {
+                    Some(a) if k.t > a.t => Piece::Cubic(a, k),
+                    _ => Piece::Constant(k.xi),
+                };
+            }
+            prev = Some(k);
+        }
+        Piece::Constant(prev.map_or(f64::NAN, |k| k.xi))
+    }
+
+    fn at(self, t: f64) -> f64 {
+        match self {
+            Piece::Cubic(a, b) => hermite(a, b, t),
+            Piece::Constant(v) => v,
+        }
+    }
+}
+
 /// The first instant in `(from, until]` at which the fraction is `tol` or more away from
 /// `reference`, if any (located to 1e-10 s by bisection on the interpolant).
 pub fn first_departure(
@@ -50,7 +85,7 @@ pub fn first_departure(
     reference: f64,
     tol: f64,
 ) -> Option<f64> {
-    let away = |t: f64| (fraction_at(knots, tail, t) - reference).abs() >= tol;
+    let away = |v: f64| (v - reference).abs() >= tol;
     let mut prev_t = from;
     // the right ends of the knot intervals inside (from, until], then until itself
     let ends = knots
@@ -60,14 +95,16 @@ pub fn first_departure(
         .filter(|&t| t > from && t < until)
         .chain(std::iter::once(until));
     for end in ends {
-        if away(end) {
+        if away(fraction_at(knots, tail, end)) {
+            // no knot time lies strictly inside (prev_t, end): one piece serves every probe
+            let piece = Piece::of(knots, tail.as_ref(), prev_t, end);
             let (mut a, mut b) = (prev_t, end);
             for _ in 0..60 {
                 if b - a <= 1e-10 {
                     break;
                 }
                 let m = 0.5 * (a + b);
-                if away(m) {
+                if away(piece.at(m)) {
                     b = m;
                 } else {
                     a = m;

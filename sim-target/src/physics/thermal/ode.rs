@@ -101,6 +101,10 @@ impl SmallOde<2, 2> for AlgebraicOde<'_> {
         let (air, g_a, g_m) = to_air(self.wire, y[0], y[1]);
         ([p, air], [[p_t, 0.0], [g_a, g_m]])
     }
+    fn rhs_quadrature(&self, y: &[f64; 2]) -> ([f64; 2], [f64; 2]) {
+        let (f, _, p, _) = self.eval(y[0], y[1]);
+        ([f[0], f[1]], [p, to_air(self.wire, y[0], y[1]).0])
+    }
     fn events(&self, y: &[f64; 2]) -> EventValues {
         let w = self.wire;
         let xi = if w.kinetics.is_some() {
@@ -160,6 +164,10 @@ impl SmallOde<3, 2> for RateOde<'_> {
         let (_, _, p, p_xi) = self.eval(y[0], y[1], y[2]);
         let (air, g_a, g_m) = to_air(self.wire, y[0], y[1]);
         ([p, air], [[0.0, 0.0, p_xi], [g_a, g_m, 0.0]])
+    }
+    fn rhs_quadrature(&self, y: &[f64; 3]) -> ([f64; 3], [f64; 2]) {
+        let (f, _, p, _) = self.eval(y[0], y[1], y[2]);
+        (f, [p, to_air(self.wire, y[0], y[1]).0])
     }
     fn events(&self, y: &[f64; 3]) -> EventValues {
         self.wire
