@@ -127,10 +127,13 @@ impl Ground {
     /// The rigid-axis load model: `Nᵢ = k_c·(lᵢ/l₀)·max(0, rᵢ − h)`, `Σ Nᵢ = W`.
     fn share_rigid(&mut self, radii: &[f64], lengths: &[f64]) {
         let n = radii.len().min(self.loads.len()).min(lengths.len());
-        self.order.clear();
-        self.order.extend(0..n);
-        self.order
-            .sort_unstable_by(|&a, &b| radii[b].total_cmp(&radii[a]));
+        if self.order.len() != n {
+            self.order.clear();
+            self.order.extend(0..n);
+        }
+        // widest first; the radii move little between two calls, so the previous order is
+        // nearly sorted and an insertion sort is linear
+        insertion_sort_by(&mut self.order, |a, b| radii[b].total_cmp(&radii[a]));
         let w_over_k = self.weight_n / self.contact_k;
         let weight = |i: usize| lengths[i] / self.rest_length_m;
         let (mut sum, mut sum_w) = (0.0, 0.0);
@@ -325,6 +328,19 @@ fn relative_centres(lengths: &[f64], out: &mut [f64]) {
     for (c, &l) in out.iter_mut().zip(lengths) {
         *c = -(acc + 0.5 * l);
         acc += l;
+    }
+}
+
+/// Sorts `v` by `cmp` in place, stably: linear on input that is sorted already or nearly so.
+fn insertion_sort_by<T: Copy>(v: &mut [T], mut cmp: impl FnMut(T, T) -> std::cmp::Ordering) {
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && cmp(v[j - 1], x) == std::cmp::Ordering::Greater {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
     }
 }
 

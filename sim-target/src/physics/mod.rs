@@ -442,11 +442,11 @@ impl World {
             .extend(self.coils.iter().map(|c| wire.pending_knot(c)));
         loop {
             let mut first: Option<f64> = None;
-            for (i, (k, &tail)) in self.knots.iter().zip(&self.tails).enumerate() {
+            for (i, (k, tail)) in self.knots.iter().zip(&self.tails).enumerate() {
                 let reference = self.solved_xis[i];
                 if let Some(t) = sync::first_departure(
                     k,
-                    tail,
+                    tail.as_ref(),
                     self.scanned_to,
                     until,
                     reference,
@@ -459,8 +459,8 @@ impl World {
             let Some(te) = first else {
                 break;
             };
-            for (i, (k, &tail)) in self.knots.iter().zip(&self.tails).enumerate() {
-                self.xis[i] = sync::fraction_at(k, tail, te);
+            for (i, (k, tail)) in self.knots.iter().zip(&self.tails).enumerate() {
+                self.xis[i] = sync::fraction_at(k, tail.as_ref(), te);
             }
             solve_mechanics_at(
                 MechanicsParts {

@@ -13,9 +13,9 @@ use super::coil::Knot;
 
 /// The fraction of one coil at `t`, from its knots (sorted by time) and the end of the step
 /// that runs ahead of them (`tail`); constant beyond the last.
-pub fn fraction_at(knots: &[Knot], tail: Option<Knot>, t: f64) -> f64 {
+pub fn fraction_at(knots: &[Knot], tail: Option<&Knot>, t: f64) -> f64 {
     let mut prev: Option<&Knot> = None;
-    for k in knots.iter().chain(tail.as_ref()) {
+    for k in knots.iter().chain(tail) {
         if k.t >= t {
             return match prev {
                 Some(a) if k.t > a.t => hermite(a, k, t),
@@ -79,7 +79,7 @@ impl Piece<'_> {
 /// `reference`, if any (located to 1e-10 s by bisection on the interpolant).
 pub fn first_departure(
     knots: &[Knot],
-    tail: Option<Knot>,
+    tail: Option<&Knot>,
     from: f64,
     until: f64,
     reference: f64,
@@ -90,14 +90,14 @@ pub fn first_departure(
     // the right ends of the knot intervals inside (from, until], then until itself
     let ends = knots
         .iter()
-        .chain(tail.as_ref())
+        .chain(tail)
         .map(|k| k.t)
         .filter(|&t| t > from && t < until)
         .chain(std::iter::once(until));
     for end in ends {
         if away(fraction_at(knots, tail, end)) {
             // no knot time lies strictly inside (prev_t, end): one piece serves every probe
-            let piece = Piece::of(knots, tail.as_ref(), prev_t, end);
+            let piece = Piece::of(knots, tail, prev_t, end);
             let (mut a, mut b) = (prev_t, end);
             for _ in 0..60 {
                 if b - a <= 1e-10 {

@@ -46,7 +46,11 @@ impl WireModel {
     /// The fraction and its rate at the end of the pending step (the mechanics' last knot).
     pub fn pending_knot(&self, s: &CoilState) -> Option<Knot> {
         let p = s.track.pending?;
-        let (xi, rate) = self.fraction_and_rate(&s.branch, &p.y, &p.f1);
+        let (xi, rate) = if p.fraction.0.is_nan() {
+            self.fraction_and_rate(&s.branch, &p.y, &p.f1)
+        } else {
+            p.fraction
+        };
         Some(Knot {
             t: p.end,
             xi,
@@ -257,6 +261,7 @@ impl WireModel {
             f1,
             j1,
             event: None,
+            fraction: (f64::NAN, f64::NAN),
         }
     }
 
@@ -345,6 +350,7 @@ impl WireModel {
                 });
             }
             s.track.h = taken.h_next.min(set.max_step_s);
+            p.fraction = self.fraction_and_rate(&s.branch, &p.y, &p.f1);
             s.track.pending = Some(p);
         }
     }
@@ -405,6 +411,7 @@ impl WireModel {
                 f1: [0.0; STATE],
                 j1: [[0.0; STATE]; STATE],
                 event: None,
+                fraction: (f64::NAN, f64::NAN),
             };
             self.commit_state(s, &p, counters);
             s.track.fj = None;

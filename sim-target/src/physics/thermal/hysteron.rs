@@ -318,6 +318,33 @@ impl Branch {
         Self::implicit(f, s, x)
     }
 
+    /// [`Branch::xi`] from a guess of the root (a nearby root found before): plain Newton
+    /// from there while it stays in [0, 1]; the bracketed solve of [`Branch::xi`] if it does
+    /// not settle within a few iterations. The root is unique, so both give it to 1e-15.
+    pub(super) fn xi_near(&self, h: &Hysteron, t: f64, guess: f64) -> D2 {
+        let s = h.shift_k;
+        if s == 0.0 || !guess.is_finite() {
+            return self.xi(h, t);
+        }
+        let mut x = guess.clamp(0.0, 1.0);
+        for _ in 0..6 {
+            let f = self.at(h, t - s * (1.0 - x));
+            let p = x - f.v;
+            if p.abs() <= 1e-15 {
+                return Self::implicit(f, s, x);
+            }
+            let next = x - p / (1.0 - f.d1 * s);
+            if !(next.is_finite() && (0.0..=1.0).contains(&next)) {
+                break;
+            }
+            if (next - x).abs() <= 1e-15 {
+                return Self::implicit(f, s, next);
+            }
+            x = next;
+        }
+        self.xi(h, t)
+    }
+
     /// The implicit derivatives at a root `x` where the branch function is `f`.
     fn implicit(f: D2, s: f64, x: f64) -> D2 {
         let denom = 1.0 - f.d1 * s; // ≥ 1

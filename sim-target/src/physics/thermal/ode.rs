@@ -13,6 +13,8 @@
 //! Outside the transformation band (ξ frozen) both are linear with the Jacobian the methods
 //! integrate exactly, so a step there is exact for any length, the mesh node included.
 
+use std::cell::Cell;
+
 use super::{Branch, Direction, WireModel};
 use crate::numerics::ode::{EventValues, SmallOde, flush};
 use crate::scene::HysteronShape;
@@ -54,23 +56,40 @@ fn contact(w: &WireModel) -> f64 {
 ///
 /// `dT/dt = (P(ξ(T)) − G_a·x − G_c·(x − y)) / (C − m·L·∂ξ/∂T)`: the latent heat acts as an
 /// extra heat capacity inside the band.
-#[derive(Debug, Clone, Copy)]
+///
+/// ξ(T) is the root of the branch's implicit equation; the last root found (`(T, ξ, dξ/dT)`)
+/// seeds the next one, so the evaluations of one step (stages, events, its end) each take a
+/// Newton iteration or two from a first-order prediction instead of a bracketed solve.
+#[derive(Debug, Clone)]
 pub struct AlgebraicOde<'a> {
     pub(super) wire: &'a WireModel,
     pub(super) branch: &'a Branch,
     pub(super) duty: f64,
+    pub(super) last_root: Cell<[f64; 3]>,
 }
 
 impl AlgebraicOde<'_> {
+    /// ξ and its first two temperature derivatives at wire temperature `t` (1, 0, 0 without
+    /// kinetics).
+    fn fraction(&self, t: f64) -> (f64, f64, f64) {
+        let w = self.wire;
+        if w.kinetics.is_none() {
+            return (1.0, 0.0, 0.0);
+        }
+        let [t0, x0, d0] = self.last_root.get();
+        let x = if t0.is_finite() {
+            self.branch.xi_near(&w.hysteron, t, x0 + d0 * (t - t0))
+        } else {
+            self.branch.xi(&w.hysteron, t)
+        };
+        self.last_root.set([t, x.v, x.d1]);
+        (x.v, x.d1, x.d2)
+    }
+
     /// (f, J, P, ∂P/∂T).
     fn eval(&self, t: f64, tm: f64) -> ([f64; 2], [[f64; 2]; 2], f64, f64) {
         let w = self.wire;
-        let (xi, xi_t, xi_tt) = if w.kinetics.is_some() {
-            let x = self.branch.xi(&w.hysteron, t);
-            (x.v, x.d1, x.d2)
-        } else {
-            (1.0, 0.0, 0.0)
-        };
+        let (xi, xi_t, xi_tt) = self.fraction(t);
         let r = w.resistance(xi);
         let (p, dp_dr) = w.power(self.duty, r);
         let r_xi = w.resistance_martensite_ohm - w.resistance_austenite_ohm;
@@ -106,13 +125,9 @@ impl SmallOde<2, 2> for AlgebraicOde<'_> {
         ([f[0], f[1]], [p, to_air(self.wire, y[0], y[1]).0])
     }
     fn events(&self, y: &[f64; 2]) -> EventValues {
-        let w = self.wire;
-        let xi = if w.kinetics.is_some() {
-            self.branch.xi(&w.hysteron, y[0]).v
-        } else {
-            1.0
-        };
-        w.event_values(self.branch, y[0], y[1], xi, self.duty)
+        let xi = self.fraction(y[0]).0;
+        self.wire
+            .event_values(self.branch, y[0], y[1], xi, self.duty)
     }
 }
 
@@ -235,6 +250,7 @@ impl WireModel {
             wire: self,
             branch,
             duty,
+            last_root: Cell::new([f64::NAN; 3]),
         }
     }
 
