@@ -182,3 +182,42 @@ fn step_cap_and_calls_keep_the_paper_speed() {
     );
     assert!((v / reference - 1.0).abs() < 0.01, "{v} vs {reference}");
 }
+
+/// Rate kinetics converge on the algebraic fraction as the rate constant grows, and so must
+/// the walk: the stiff scene at k = 5e4, 1e6 and 1e7 1/s walks within 2 % of one speed. (Before
+/// the mechanics' interpolant of ξ was kept monotone between step ends, the knot rates
+/// `k·(ξ_eq − ξ)` bent it past the ends at k = 1e7: ten times the re-solves, 34 % less speed.)
+#[test]
+fn stiff_kinetics_walk_the_same_at_every_rate_constant() {
+    let sched = GaitSchedule::short_wave(5, 2.5, 0.2);
+    let speed = |k: f64| {
+        let mut scene = Scene::builtin("stiff").unwrap();
+        scene
+            .phase
+            .as_mut()
+            .expect("stiff has rate kinetics")
+            .rate_per_s = k;
+        let mut w = World::new(&scene, 7).unwrap();
+        sched.run(&mut w, 10.0, 0.01, |_| {}).unwrap();
+        let x0 = w.truth().body_position_m;
+        let solves0 = w.counters().mechanics_solves;
+        sched.run(&mut w, 10.0, 0.01, |_| {}).unwrap();
+        let v = (w.truth().body_position_m - x0) / 10.0;
+        (v, w.counters().mechanics_solves - solves0)
+    };
+    let (v0, solves0) = speed(5e4);
+    assert!(v0 > 1e-3, "the stiff scene walks ({v0} m/s)");
+    for k in [1e6, 1e7] {
+        let (v, solves) = speed(k);
+        println!(
+            "k = {k:e}: {:.4} mm/s, {solves} mechanics solves (k = 5e4: {:.4} mm/s, {solves0})",
+            v * 1e3,
+            v0 * 1e3
+        );
+        assert!((v / v0 - 1.0).abs() < 0.02, "k = {k:e}: {v} vs {v0} m/s");
+        assert!(
+            solves < 2 * solves0,
+            "k = {k:e}: {solves} vs {solves0} solves"
+        );
+    }
+}

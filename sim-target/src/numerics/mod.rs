@@ -73,6 +73,7 @@ pub mod exprb;
 pub mod ode;
 pub mod phi;
 pub mod stepper;
+pub mod trig;
 
 use serde::Serialize;
 

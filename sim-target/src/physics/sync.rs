@@ -27,17 +27,44 @@ pub fn fraction_at(knots: &[Knot], tail: Option<&Knot>, t: f64) -> f64 {
     prev.map_or(f64::NAN, |k| k.xi)
 }
 
-/// Cubic Hermite interpolant of ξ between two knots, kept within [0, 1].
+/// Cubic Hermite interpolant of ξ between two knots, kept within [0, 1] and monotone between
+/// them (the knot rates limited as Fritsch and Carlson do, see [`monotone_rates`]).
 fn hermite(a: &Knot, b: &Knot, t: f64) -> f64 {
     let h = b.t - a.t;
     let s = ((t - a.t) / h).clamp(0.0, 1.0);
     let s2 = s * s;
     let s3 = s2 * s;
+    let (ra, rb) = monotone_rates(a, b);
     let v = (2.0 * s3 - 3.0 * s2 + 1.0) * a.xi
-        + (s3 - 2.0 * s2 + s) * h * a.rate
+        + (s3 - 2.0 * s2 + s) * h * ra
         + (-2.0 * s3 + 3.0 * s2) * b.xi
-        + (s3 - s2) * h * b.rate;
+        + (s3 - s2) * h * rb;
     v.clamp(0.0, 1.0)
+}
+
+/// The knot rates the interpolant uses between `a` and `b`: the knots' own rates where they
+/// agree with the secant (same sign, at most three times as steep, Fritsch–Carlson), cut back
+/// otherwise, so that ξ between two step ends never leaves the range of its ends.
+///
+/// Why: with stiff rate kinetics (k up to 1e7 1/s) a step end's rate `k·(ξ_eq − ξ)` carries
+/// the end's error in ξ multiplied by k; unlimited, it bent the interpolant beyond the step's
+/// ends, the mechanics saw fractions the coil never had (ten times the re-solves) and the body
+/// moved 34 % less at k = 1e7 than at k = 5e4.
+fn monotone_rates(a: &Knot, b: &Knot) -> (f64, f64) {
+    let h = b.t - a.t;
+    let secant = (b.xi - a.xi) / h;
+    if secant == 0.0 || !secant.is_finite() {
+        return (0.0, 0.0);
+    }
+    let alpha = (a.rate / secant).max(0.0);
+    let beta = (b.rate / secant).max(0.0);
+    let norm2 = alpha * alpha + beta * beta;
+    if norm2 > 9.0 {
+        let tau = 3.0 / norm2.sqrt();
+        (tau * alpha * secant, tau * beta * secant)
+    } else {
+        (alpha * secant, beta * secant)
+    }
 }
 
 /// The fraction on one interval between consecutive knot times: what [`fraction_at`] gives

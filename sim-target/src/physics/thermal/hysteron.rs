@@ -19,6 +19,7 @@
 //! The band widens: heating transforms from `A_s` (no load yet, ξ = 1) to `A_f + S` (full
 //! load, ξ = 0); cooling from `M_s + S` to `M_f`. With `S = 0` this is the plain hysteron.
 
+use crate::numerics::trig::sin_cos_half_turn;
 use crate::scene::HysteronShape;
 
 /// Direction of the hysteresis branch.
@@ -98,11 +99,11 @@ impl Hysteron {
                     CONST_ZERO
                 } else {
                     let a = std::f64::consts::PI / (self.a_f - self.a_s);
-                    let x = a * (t - self.a_s);
+                    let (sin, cos) = sin_cos_half_turn(a * (t - self.a_s));
                     D2 {
-                        v: 0.5 * (1.0 + x.cos()),
-                        d1: -0.5 * a * x.sin(),
-                        d2: -0.5 * a * a * x.cos(),
+                        v: 0.5 * (1.0 + cos),
+                        d1: -0.5 * a * sin,
+                        d2: -0.5 * a * a * cos,
                     }
                 }
             }
@@ -130,11 +131,11 @@ impl Hysteron {
                     CONST_ZERO
                 } else {
                     let b = std::f64::consts::PI / (self.m_s - self.m_f);
-                    let x = b * (t - self.m_f);
+                    let (sin, cos) = sin_cos_half_turn(b * (t - self.m_f));
                     D2 {
-                        v: 0.5 * (1.0 - x.cos()),
-                        d1: 0.5 * b * x.sin(),
-                        d2: 0.5 * b * b * x.cos(),
+                        v: 0.5 * (1.0 - cos),
+                        d1: 0.5 * b * sin,
+                        d2: 0.5 * b * b * cos,
                     }
                 }
             }
