@@ -77,7 +77,7 @@ fn paper_json_has_the_keys_and_the_paper_ranges() {
     }
     assert!(sens["knife_edges"].is_array(), "{sens}");
 
-    // predictions that agree with the paper (the misses are in /work/notes/note12.md: the
+    // predictions that agree with the paper (the misses are in docs/issue-12-status.md: the
     // short wave runs above eq. 6, τ_opt is long, the knife edge at the mesh interlock)
     assert!(measured > 0.0 && long > 0.0, "{v}");
     assert!(

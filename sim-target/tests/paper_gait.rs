@@ -197,7 +197,7 @@ fn report(label: &str, f: &GaitFigures) {
 }
 
 #[test]
-#[ignore = "fails (issue 12 physics, note12.md): the short wave runs at 7.9 mm/s, above eq. 6 (3.8): the ground model lets one anchor carry ~90 % of the weight"]
+#[ignore = "fails (issue 12 physics, docs/issue-12-status.md): the short wave runs at 7.9 mm/s, above eq. 6 (3.8): the ground model lets one anchor carry ~90 % of the weight"]
 fn paper_short_wave_through_the_firmware() {
     let short = run_gait(1, 0);
     report("short wave", &short);

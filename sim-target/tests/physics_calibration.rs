@@ -26,7 +26,7 @@ fn objective(scene: &Scene, duty: f64, t_max: f64, t: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "fails (issue 12 physics, note12.md): τ_opt predicted 1319 ms at duty 0.25 (paper 680 ms); duty is now a stated input, not fitted"]
+#[ignore = "fails (issue 12 physics, docs/issue-12-status.md): τ_opt predicted 1319 ms at duty 0.25 (paper 680 ms); duty is now a stated input, not fitted"]
 fn optimum_pulse_at_the_calibration_duty_is_near_680_ms() {
     let scene = Scene::builtin("segment-bench").unwrap();
     let cal = scene.calibration.clone().unwrap();

@@ -54,7 +54,7 @@ fn friction_matters_anchors_slip_when_mu_is_small() {
     assert!(b.back_slip_per_cycle_m >= a.back_slip_per_cycle_m);
 }
 
-/// The beam load model (`ground.load_model = "beam"`, /work/notes/note12_ground.md): the tube
+/// The beam load model (`ground.load_model = "beam"`, docs/issue-12-status.md): the tube
 /// lying on the ground as a floppy beam shares the weight among the segments it rests on —
 /// the paper's "three radially expanded segments hold the ground" — and friction still
 /// matters. Its speed is reported, not asserted against the paper: with this branch's

@@ -7,12 +7,12 @@ use meshworm_sim::scene::Scene;
 use meshworm_sim::sensitivity::{Options, UNCERTAIN, sensitivity};
 
 #[test]
-#[ignore = "fails today (issue 12, /work/notes/note12.md): wire.convection_w_m2k or \
+#[ignore = "fails today (issue 12, docs/issue-12-status.md): wire.convection_w_m2k or \
             wire.exposed_fraction at -20 % (27 mesh-temperature trips, 8.16 -> 2.78 mm/s), \
             mesh_thermal.conductance_to_air_w_k -20 %, contact_conductance +20 % and ambient \
             +20 % trip the firmware's mesh bound (70 °C); with ground.load_model = \"beam\" \
             the speed itself is a knife edge (1.12 mm/s, convection ±20 % gives 0.49 / 3.10, \
-            /work/notes/note12_ground.md); run with --ignored"]
+            docs/issue-12-status.md); run with --ignored"]
 fn no_uncertain_parameter_moved_20_percent_stops_the_worm_or_doubles_its_speed() {
     let paper = Scene::builtin("paper").unwrap();
     let bench = Scene::builtin("segment-bench").unwrap();

@@ -7,7 +7,7 @@ use meshworm_sim::physics::schedule::GaitSchedule;
 use meshworm_sim::scene::Scene;
 
 #[test]
-#[ignore = "fails (issue 12 physics, note12.md): the short wave runs above eq. 6 (7.85 vs 3.78 mm/s)"]
+#[ignore = "fails (issue 12 physics, docs/issue-12-status.md): the short wave runs above eq. 6 (7.85 vs 3.78 mm/s)"]
 fn short_wave_length_change_speed_and_energy() {
     let scene = Scene::builtin("paper").unwrap();
     let f = physics_support::gait_figures(&scene, &GaitSchedule::short_wave(5, 2.5, 0.2), 20, 10);

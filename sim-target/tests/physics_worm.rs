@@ -77,7 +77,7 @@ fn figures(scene: &Scene, sched: &GaitSchedule, warm_s: f64, measured_s: f64) ->
 /// Paper-like short wave on 100 segments: the paper's 0.5 s slot, l_w = 1, and 20 waves so
 /// every segment is pulsed once per 2.5 s (20 coils on at once = the scene's supply cap).
 #[test]
-#[ignore = "fails (issue 12 physics, note12.md): worm-100 short wave above eq. 6 (8.15 vs 3.78 mm/s)"]
+#[ignore = "fails (issue 12 physics, docs/issue-12-status.md): worm-100 short wave above eq. 6 (8.15 vs 3.78 mm/s)"]
 fn worm100_short_wave_is_below_eq6_and_inside_the_domain() {
     let scene = Scene::builtin("worm-100").unwrap();
     let sched = GaitSchedule {
