@@ -70,3 +70,30 @@ fn world_is_send() {
     fn assert_send<T: Send>() {}
     assert_send::<World>();
 }
+
+#[test]
+fn readings_do_not_depend_on_what_was_read_before() {
+    // one world reads the hall field before the truth at every instant, its twin the truth
+    // before the hall field at every other one: both read bit-identical values, and the twins
+    // stay bit-identical (a reading never changes what happens)
+    let scene = Scene::builtin("paper").unwrap();
+    let mut a = World::new(&scene, 7).unwrap();
+    let mut b = World::new(&scene, 7).unwrap();
+    let mut t = 0.0;
+    for k in 0..300 {
+        t += 0.003;
+        let on = if (20..90).contains(&k) { 1.0 } else { 0.0 };
+        let gates = [on, 0.0, 0.0, 0.0, 0.0];
+        a.advance(t, &gates).unwrap();
+        b.advance(t, &gates).unwrap();
+        let va = a.hall_field_voltage(0).unwrap();
+        let ta = format!("{:?}", a.truth());
+        if k % 2 == 0 {
+            let tb = format!("{:?}", b.truth());
+            assert_eq!(ta, tb, "truth at {t}");
+            assert_eq!(va, b.hall_field_voltage(0).unwrap(), "hall at {t}");
+        }
+    }
+    assert_eq!(format!("{:?}", a.truth()), format!("{:?}", b.truth()));
+    assert_eq!(a.counters(), b.counters());
+}

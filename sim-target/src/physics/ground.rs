@@ -108,6 +108,57 @@ impl Ground {
         g
     }
 
+    /// Makes `self` a copy of `source`, reusing its buffers (no allocation once the sizes
+    /// match): a scratch ground to move along a reading's radii.
+    pub fn copy_from(&mut self, source: &Ground) {
+        let Ground {
+            weight_n,
+            contact_k,
+            load_model,
+            bending_ei,
+            foundation_k,
+            beam,
+            order,
+            rest_length_m,
+            friction_coefficient,
+            tether_drag_n,
+            head_position_m,
+            loads,
+            slip_m,
+            centres,
+            mid_radii,
+            mid_lengths,
+            lengths_now,
+            lengths_end,
+            deltas,
+            load_radii,
+            end_loads,
+            by_delta,
+        } = source;
+        self.weight_n = *weight_n;
+        self.contact_k = *contact_k;
+        self.load_model = *load_model;
+        self.bending_ei = *bending_ei;
+        self.foundation_k = *foundation_k;
+        self.beam.copy_from(beam);
+        self.order.clone_from(order);
+        self.rest_length_m = *rest_length_m;
+        self.friction_coefficient = *friction_coefficient;
+        self.tether_drag_n = *tether_drag_n;
+        self.head_position_m = *head_position_m;
+        self.loads.clone_from(loads);
+        self.slip_m.clone_from(slip_m);
+        self.centres.clone_from(centres);
+        self.mid_radii.clone_from(mid_radii);
+        self.mid_lengths.clone_from(mid_lengths);
+        self.lengths_now.clone_from(lengths_now);
+        self.lengths_end.clone_from(lengths_end);
+        self.deltas.clone_from(deltas);
+        self.load_radii.clone_from(load_radii);
+        self.end_loads.clone_from(end_loads);
+        self.by_delta.clone_from(by_delta);
+    }
+
     /// Shares the weight among the segments of radii `radii` and lengths `lengths` (fills
     /// `loads`) by the scene's load model.
     pub fn share_load(&mut self, radii: &[f64], lengths: &[f64]) {

@@ -277,6 +277,33 @@ impl Mechanics {
         }
     }
 
+    /// Makes `self` a copy of `source`, reusing its buffers (no allocation once the sizes
+    /// match): a scratch solve then starts from `source`'s solution.
+    pub fn copy_from(&mut self, source: &Mechanics) {
+        let Mechanics {
+            model,
+            tendon_length_m,
+            radii,
+            lengths,
+            tension_n,
+            tol,
+            max_iter,
+            diag,
+            border,
+            resid,
+        } = source;
+        self.model.clone_from(model);
+        self.tendon_length_m = *tendon_length_m;
+        self.radii.clone_from(radii);
+        self.lengths.clone_from(lengths);
+        self.tension_n = *tension_n;
+        self.tol = *tol;
+        self.max_iter = *max_iter;
+        self.diag.clone_from(diag);
+        self.border.clone_from(border);
+        self.resid.clone_from(resid);
+    }
+
     /// Σ lᵢ (m).
     pub fn total_length(&self) -> f64 {
         self.lengths.iter().sum()

@@ -79,15 +79,18 @@
 //! gate changes, PWM edges) and on events located inside a step (hysteresis reversals, band
 //! edges), elsewhere where the controller (`numerics.rtol`, `numerics.atol`) or the step cap
 //! (`numerics.max_step_s`) ends them. The board's other calls are not step ends: a coil's
-//! accepted step may run ahead of `advance`'s `until` while its drive holds, and readings at
-//! the world's time take that step again, shortened — the method's own solution there.
+//! accepted step may run ahead of `advance`'s `until` while its drive holds, and a coil's state
+//! read at the world's time (temperatures, energies, peaks: the ground truth) is that step
+//! taken again, shortened — the method's own solution there.
 //!
 //! The mechanics and the ground are re-solved at the first instant some martensite fraction
 //! has moved by `numerics.fraction_tolerance` since the last solve, located on the coils'
 //! fractions between their step ends ([`sync`]); so the solve instants depend neither on the
 //! step cap nor on how often the board calls. A reading in between (ground truth, hall
-//! sensors) solves the mechanics afresh at the current fractions and moves a copy of the
-//! ground, leaving the world's own history untouched: what is read never changes what happens.
+//! sensors) solves the mechanics afresh at the current fractions — read on those same
+//! interpolants, so a hall sample takes no coil step — into a scratch copy, and the ground
+//! truth moves a scratch copy of the ground, leaving the world's own history untouched: what is
+//! read never changes what happens.
 
 pub mod coil;
 pub mod ground;
@@ -113,16 +116,88 @@ use mechanics::{Mechanics, SegmentModel};
 use thermal::{CoilState, WireModel};
 pub use truth::{Damage, DamagedPart, EnergyBalance, PhysicsError, SegmentTruth, Truth};
 
-/// What a reading sees: every coil's state and the mechanics at the world's time.
-#[derive(Debug, Clone)]
+/// What a reading sees at the world's time, built part by part on first use (a hall sample
+/// needs only the radii; the coil states and the moved ground only the ground truth) and kept,
+/// buffers and all, until the world moves: no part allocates once its buffers are sized.
+#[derive(Debug, Clone, Default)]
 struct View {
-    time: f64,
-    coils: Vec<CoilState>,
-    /// Solved afresh at the coils' current fractions (`None`: the last solve's fractions are
-    /// current, read [`World::mechanics`]).
+    /// `xis`, `fresh` and `mechanics` are for the world's current state.
+    mechanics_ready: bool,
+    /// The fractions at the world's time on the interpolants the mechanics events are located
+    /// on ([`sync::fraction_at`]).
+    xis: Vec<f64>,
+    /// Scratch for the next `xis` (compared with the last before they are swapped).
+    next_xis: Vec<f64>,
+    /// `mechanics` holds a successful solve at `xis`, started from the world's solve number
+    /// `fresh_from` (else the world's last solve is what a reading sees: its fractions are
+    /// `xis`, or the fresh solve failed).
+    fresh: bool,
+    fresh_from: u64,
+    /// Scratch mechanics re-solved at `xis` (the world's own keeps its history).
     mechanics: Option<Mechanics>,
-    /// The ground moved along to those radii (scratch; the world's ground keeps its history).
+    /// `ground` is for the current `mechanics`.
+    ground_ready: bool,
+    /// Scratch ground moved along to the fresh radii (the world's ground keeps its history).
     ground: Option<Ground>,
+    /// `coils` is for the world's current state.
+    coils_ready: bool,
+    /// Every coil's state at the world's time (its pending step taken again, shortened).
+    coils: Vec<CoilState>,
+}
+
+impl View {
+    /// Every part must be built again (the world moved).
+    fn invalidate(&mut self) {
+        self.mechanics_ready = false;
+        self.ground_ready = false;
+        self.coils_ready = false;
+    }
+
+    /// The mechanics a reading sees: the fresh solve, or the world's last one.
+    fn mechanics<'a>(&'a self, committed: Option<&'a Mechanics>) -> Option<&'a Mechanics> {
+        if self.fresh {
+            self.mechanics.as_ref()
+        } else {
+            committed
+        }
+    }
+
+    /// The ground a reading sees: the scratch one moved to the fresh radii, or the world's.
+    fn ground<'a>(&'a self, committed: Option<&'a Ground>) -> Option<&'a Ground> {
+        match (self.fresh, committed) {
+            (true, Some(_)) => self.ground.as_ref(),
+            _ => committed,
+        }
+    }
+}
+
+/// The parts of a [`View`] a reading needs.
+#[derive(Debug, Clone, Copy)]
+struct Need {
+    mechanics: bool,
+    ground: bool,
+    coils: bool,
+}
+
+impl Need {
+    /// The radii only (hall sensors, body profile).
+    const MECHANICS: Need = Need {
+        mechanics: true,
+        ground: false,
+        coils: false,
+    };
+    /// The coil states only.
+    const COILS: Need = Need {
+        mechanics: false,
+        ground: false,
+        coils: true,
+    };
+    /// Everything (ground truth).
+    const ALL: Need = Need {
+        mechanics: true,
+        ground: true,
+        coils: true,
+    };
 }
 
 /// The simulated robot.
@@ -144,6 +219,9 @@ pub struct World {
     fraction_tolerance: f64,
     /// Fractions at the last mechanics solve.
     solved_xis: Vec<f64>,
+    /// Mechanics solves tried so far (tells a reading's scratch solve whether it still starts
+    /// from the world's mechanics).
+    solves: u64,
     /// Mechanics events are located up to here.
     scanned_to: f64,
     xis: Vec<f64>,
@@ -152,7 +230,7 @@ pub struct World {
     tails: Vec<Option<Knot>>,
     counters: Counters,
     ambient_c: f64,
-    view: RefCell<Option<View>>,
+    view: RefCell<View>,
 }
 
 impl World {
@@ -262,13 +340,14 @@ impl World {
             settings,
             fraction_tolerance: num.fraction_tolerance,
             solved_xis: xis.clone(),
+            solves: 0,
             scanned_to: 0.0,
             xis,
             radii_before,
             tails: Vec::new(),
             counters: Counters::default(),
             ambient_c: ambient,
-            view: RefCell::new(None),
+            view: RefCell::new(View::default()),
         };
         world.restart();
         Ok(world)
@@ -285,7 +364,7 @@ impl World {
             }
         }
         self.scanned_to = self.time;
-        *self.view.get_mut() = None;
+        self.view.get_mut().invalidate();
     }
 
     /// Overrides the integrator (the comparison methods, or sweeps); takes effect from now.
@@ -335,7 +414,7 @@ impl World {
             // shortened; a failure leaves the coil where it is
             let _ = wire.land(c, t, &self.settings, &mut self.counters, k);
         }
-        *self.view.get_mut() = None;
+        self.view.get_mut().invalidate();
     }
 
     /// Simulated time (s).
@@ -381,11 +460,11 @@ impl World {
                 until_s: until,
             });
         }
+        self.view.get_mut().invalidate();
         let Some(wire) = self.wire.as_ref() else {
             self.time = until;
             return Ok(());
         };
-        *self.view.get_mut() = None;
         let t0 = self.time;
         let exact = !self.settings.method.is_adaptive();
         for (i, (coil, knots)) in self.coils.iter_mut().zip(&mut self.knots).enumerate() {
@@ -468,6 +547,7 @@ impl World {
                     ground: &mut self.ground,
                     radii_before: &mut self.radii_before,
                     solved_xis: &mut self.solved_xis,
+                    solves: &mut self.solves,
                     counters: &mut self.counters,
                 },
                 &self.xis,
@@ -482,50 +562,88 @@ impl World {
         Ok(())
     }
 
-    /// The readings' view at the world's time (built on first use after each advance).
-    fn view(&self) -> std::cell::Ref<'_, View> {
+    /// The readings' view at the world's time, with (at least) the parts `need` built.
+    fn view(&self, need: Need) -> std::cell::Ref<'_, View> {
         {
-            let mut slot = self.view.borrow_mut();
-            if slot.as_ref().is_none_or(|v| v.time != self.time) {
-                *slot = Some(self.build_view());
+            let mut v = self.view.borrow_mut();
+            let v = &mut *v;
+            if (need.mechanics || need.ground) && !v.mechanics_ready {
+                self.view_mechanics(v);
+            }
+            if need.ground && !v.ground_ready {
+                self.view_ground(v);
+            }
+            if need.coils && !v.coils_ready {
+                self.view_coils(v);
             }
         }
-        std::cell::Ref::map(self.view.borrow(), |v| {
-            v.as_ref()
-                .unwrap_or_else(|| unreachable!("the view was just built"))
-        })
+        self.view.borrow()
     }
 
-    fn build_view(&self) -> View {
-        let coils: Vec<CoilState> = match self.wire.as_ref() {
-            Some(w) => self
-                .coils
-                .iter()
-                .map(|c| w.view(c, self.time, &self.settings))
-                .collect(),
-            None => Vec::new(),
+    /// The fractions at the world's time from the knots and the pending steps' ends — the
+    /// interpolants the mechanics events are located on, so a reading and the next event see
+    /// one trajectory — and the mechanics re-solved there into the view's scratch, started
+    /// from the world's last solve (the same solve whatever was read before). Nothing is
+    /// solved when the fractions are the last solve's, or a solve from the same start at the
+    /// same fractions is already there.
+    fn view_mechanics(&self, v: &mut View) {
+        v.mechanics_ready = true;
+        v.ground_ready = false;
+        let (Some(m), Some(w)) = (self.mechanics.as_ref(), self.wire.as_ref()) else {
+            v.fresh = false;
+            return;
         };
-        let mut mechanics = None;
-        let mut ground = None;
-        if let Some(m) = self.mechanics.as_ref() {
-            let xis: Vec<f64> = coils.iter().map(|c| c.xi).collect();
-            if xis != self.solved_xis {
-                let mut fresh = m.clone();
-                if fresh.solve(&xis).is_ok() {
-                    if let Some(g) = self.ground.as_ref() {
-                        let mut moved = g.clone();
-                        moved.update(&fresh.lengths, &m.radii, &fresh.radii);
-                        ground = Some(moved);
-                    }
-                    mechanics = Some(fresh);
-                }
-            }
+        v.next_xis.clear();
+        v.next_xis
+            .extend(self.coils.iter().zip(&self.knots).map(|(c, k)| {
+                let tail = w.pending_knot(c);
+                let xi = sync::fraction_at(k, tail.as_ref(), self.time);
+                if xi.is_nan() { c.xi } else { xi }
+            }));
+        let same = v.next_xis == v.xis;
+        std::mem::swap(&mut v.xis, &mut v.next_xis);
+        if v.xis == self.solved_xis {
+            v.fresh = false;
+            return;
         }
-        View {
-            time: self.time,
-            coils,
-            mechanics,
-            ground,
+        if same && v.fresh && v.fresh_from == self.solves {
+            return;
+        }
+        let scratch = v.mechanics.get_or_insert_with(|| m.clone());
+        scratch.copy_from(m);
+        v.fresh = scratch.solve(&v.xis).is_ok();
+        v.fresh_from = self.solves;
+    }
+
+    /// The world's ground moved along from the last solve's radii to the fresh ones, in the
+    /// view's scratch (nothing to do when the mechanics is not fresh).
+    fn view_ground(&self, v: &mut View) {
+        v.ground_ready = true;
+        if !v.fresh {
+            return;
+        }
+        let (Some(g), Some(m), Some(fresh)) = (
+            self.ground.as_ref(),
+            self.mechanics.as_ref(),
+            v.mechanics.as_ref(),
+        ) else {
+            return;
+        };
+        let scratch = v.ground.get_or_insert_with(|| g.clone());
+        scratch.copy_from(g);
+        scratch.update(&fresh.lengths, &m.radii, &fresh.radii);
+    }
+
+    /// Every coil's state at the world's time ([`WireModel::view`]).
+    fn view_coils(&self, v: &mut View) {
+        v.coils_ready = true;
+        v.coils.clear();
+        if let Some(w) = self.wire.as_ref() {
+            v.coils.extend(
+                self.coils
+                    .iter()
+                    .map(|c| w.view(c, self.time, &self.settings)),
+            );
         }
     }
 
@@ -539,10 +657,8 @@ impl World {
             return 0;
         }
         let radius = {
-            let v = self.view();
-            v.mechanics
-                .as_ref()
-                .or(self.mechanics.as_ref())
+            let v = self.view(Need::MECHANICS);
+            v.mechanics(self.mechanics.as_ref())
                 .and_then(|m| m.radii.get(ch).copied())
         };
         match (self.hall.as_mut(), radius) {
@@ -553,8 +669,8 @@ impl World {
 
     /// Noise-free field part of the hall output of channel `ch` (V), if simulated.
     pub fn hall_field_voltage(&self, ch: usize) -> Option<f64> {
-        let v = self.view();
-        let m = v.mechanics.as_ref().or(self.mechanics.as_ref())?;
+        let v = self.view(Need::MECHANICS);
+        let m = v.mechanics(self.mechanics.as_ref())?;
         let h = self.hall.as_ref()?;
         m.radii.get(ch).map(|&r| h.field_voltage(r))
     }
@@ -566,7 +682,7 @@ impl World {
 
     /// Thermal/phase state of coil `i` at the world's time.
     pub fn coil(&self, i: usize) -> Option<CoilState> {
-        self.view().coils.get(i).cloned()
+        self.view(Need::COILS).coils.get(i).cloned()
     }
 
     /// The mechanics as last solved (at the fractions of the last mechanics event).
@@ -585,8 +701,8 @@ impl World {
     /// # Errors
     /// [`PhysicsError::Domain`] if eq. 4's argument leaves its domain.
     pub fn body_profile(&self) -> Result<Vec<(f64, f64)>, PhysicsError> {
-        let view = self.view();
-        match view.mechanics.as_ref().or(self.mechanics.as_ref()) {
+        let view = self.view(Need::MECHANICS);
+        match view.mechanics(self.mechanics.as_ref()) {
             Some(m) => m
                 .profile()
                 .map_err(|f| PhysicsError::from_mechanics(f, self.time)),
@@ -601,6 +717,7 @@ struct MechanicsParts<'a> {
     ground: &'a mut Option<Ground>,
     radii_before: &'a mut Vec<f64>,
     solved_xis: &'a mut Vec<f64>,
+    solves: &'a mut u64,
     counters: &'a mut Counters,
 }
 
@@ -610,6 +727,8 @@ fn solve_mechanics_at(p: MechanicsParts<'_>, xis: &[f64], t: f64) -> Result<(), 
         return Ok(());
     };
     p.radii_before.copy_from_slice(&m.radii);
+    // counted before it is tried: a failed solve leaves its last iterate behind
+    *p.solves += 1;
     let iters = m
         .solve(xis)
         .map_err(|f| PhysicsError::from_mechanics(f, t))?;

@@ -3,10 +3,10 @@
 
 use serde::Serialize;
 
-use super::World;
 use super::coil::CoilError;
 use super::mechanics::MechanicsFailure;
 use super::thermal::{CoilState, Exceedance};
+use super::{Need, World};
 
 /// A physics failure; every caller must treat the channels as off.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -253,9 +253,16 @@ impl EnergyBalance {
 impl World {
     /// Ground-truth snapshot.
     pub fn truth(&self) -> Truth {
-        let view = self.view();
-        let mech = view.mechanics.as_ref().or(self.mechanics.as_ref());
-        let ground = view.ground.as_ref().or(self.ground.as_ref());
+        let view = self.view(Need::ALL);
+        let mech = view.mechanics(self.mechanics.as_ref());
+        let ground = view.ground(self.ground.as_ref());
+        // the fractions the mechanics was solved at (a coil's own is its pending step
+        // shortened to now, which may differ from them by the interpolation error)
+        let mech_xis = if view.fresh {
+            &view.xis
+        } else {
+            &self.solved_xis
+        };
         let n = self.channels;
         let mut segments = Vec::with_capacity(n);
         let mut energy = 0.0;
@@ -270,7 +277,11 @@ impl World {
             let (radius, length, tension) = match mech {
                 Some(m) => {
                     let r = m.radii[i];
-                    let xi = coil.map(|c| c.xi).unwrap_or(1.0);
+                    let xi = mech_xis
+                        .get(i)
+                        .copied()
+                        .or(coil.map(|c| c.xi))
+                        .unwrap_or(1.0);
                     (r, m.lengths[i], m.model.coil_tension(r, xi).0)
                 }
                 None => (0.0, 0.0, 0.0),
@@ -319,7 +330,7 @@ impl World {
     /// Every wire past its damage limit and every mesh past its glass transition so far, in
     /// segment order (wire before mesh).
     pub fn damage(&self) -> Vec<Damage> {
-        damage_of(&self.view().coils)
+        damage_of(&self.view(Need::COILS).coils)
     }
 
     /// Energy bookkeeping over all coils.
@@ -332,7 +343,7 @@ impl World {
         };
         if let Some(w) = self.wire.as_ref() {
             let node = w.mesh.map_or(0.0, |m| m.heat_capacity_j_k);
-            for c in &self.view().coils {
+            for c in &self.view(Need::COILS).coils {
                 b.input_j += c.energy_in_j;
                 b.stored_j += w.heat_capacity_j_k * (c.temperature_c - c.initial_temperature_c)
                     + node * (c.mesh_temperature_c - c.initial_mesh_temperature_c);

@@ -51,6 +51,33 @@ pub struct Beam {
 }
 
 impl Beam {
+    /// Makes `self` a copy of `source`, reusing its buffers (no allocation once the sizes
+    /// match).
+    pub fn copy_from(&mut self, source: &Beam) {
+        let Beam {
+            q,
+            band,
+            grad,
+            step,
+            trial,
+            node_r,
+            node_k,
+            node_w,
+            elem_h,
+            iterations,
+        } = source;
+        self.q.clone_from(q);
+        self.band.clone_from(band);
+        self.grad.clone_from(grad);
+        self.step.clone_from(step);
+        self.trial.clone_from(trial);
+        self.node_r.clone_from(node_r);
+        self.node_k.clone_from(node_k);
+        self.node_w.clone_from(node_w);
+        self.elem_h.clone_from(elem_h);
+        self.iterations = *iterations;
+    }
+
     /// Normal loads (`loads[i]`, N) of `n` segments of radii `radii` and lengths `lengths`
     /// carrying `weight_n` in all, with bending stiffness `ei` (N·m²) and contact stiffness
     /// `k_segment` (N/m of squeeze per segment).
