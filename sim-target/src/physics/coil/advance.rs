@@ -40,12 +40,12 @@ impl WireModel {
 
     /// Time of the end of the step that runs ahead of the committed state, if any.
     pub fn pending_end(&self, s: &CoilState) -> Option<f64> {
-        s.track.pending.map(|p| p.end)
+        s.track.pending.as_ref().map(|p| p.end)
     }
 
     /// The fraction and its rate at the end of the pending step (the mechanics' last knot).
     pub fn pending_knot(&self, s: &CoilState) -> Option<Knot> {
-        let p = s.track.pending?;
+        let p = s.track.pending.as_ref()?;
         let (xi, rate) = if p.fraction.0.is_nan() {
             self.fraction_and_rate(&s.branch, &p.y, &p.f1)
         } else {
@@ -309,8 +309,8 @@ impl WireModel {
         }
         loop {
             let (inst, edge) = self.pwm_piece(s.track.time, s.duty, set.pwm_hz);
-            if let Some(p) = s.track.pending {
-                if p.end <= until {
+            if s.track.pending.is_some() {
+                if let Some(p) = s.track.pending.take_if(|p| p.end <= until) {
                     self.commit(s, &p, counters, knots);
                     if s.track.time >= edge - 1e-12 * edge.abs().max(1.0) {
                         // a PWM edge: the drive switches here
