@@ -87,8 +87,9 @@
 //! has moved by `numerics.fraction_tolerance` since the last solve, located on the coils'
 //! fractions between their step ends ([`sync`]); so the solve instants depend neither on the
 //! step cap nor on how often the board calls. A reading in between (ground truth, hall
-//! sensors) solves the mechanics afresh at the current fractions — read on those same
-//! interpolants, so a hall sample takes no coil step — into a scratch copy, and the ground
+//! sensors) solves the mechanics afresh at the current fractions — read on each coil's pending
+//! step's continuous extension (of the method's order; the knots' interpolant for the
+//! fixed-step methods), so a hall sample takes no coil step — into a scratch copy, and the ground
 //! truth moves a scratch copy of the ground, leaving the world's own history untouched: what is
 //! read never changes what happens.
 
@@ -123,8 +124,9 @@ pub use truth::{Damage, DamagedPart, EnergyBalance, PhysicsError, SegmentTruth, 
 struct View {
     /// `xis`, `fresh` and `mechanics` are for the world's current state.
     mechanics_ready: bool,
-    /// The fractions at the world's time on the interpolants the mechanics events are located
-    /// on ([`sync::fraction_at`]).
+    /// The fractions at the world's time on the coils' pending steps' continuous extensions
+    /// (`WireModel::fraction_on_step`; the knots' interpolant [`sync::fraction_at`] where a
+    /// step has none).
     xis: Vec<f64>,
     /// Scratch for the next `xis` (compared with the last before they are swapped).
     next_xis: Vec<f64>,
@@ -596,9 +598,11 @@ impl World {
         v.next_xis.clear();
         v.next_xis
             .extend(self.coils.iter().zip(&self.knots).map(|(c, k)| {
-                let tail = w.pending_knot(c);
-                let xi = sync::fraction_at(k, tail.as_ref(), self.time);
-                if xi.is_nan() { c.xi } else { xi }
+                w.fraction_on_step(c, self.time).unwrap_or_else(|| {
+                    let tail = w.pending_knot(c);
+                    let xi = sync::fraction_at(k, tail.as_ref(), self.time);
+                    if xi.is_nan() { c.xi } else { xi }
+                })
             }));
         let same = v.next_xis == v.xis;
         std::mem::swap(&mut v.xis, &mut v.next_xis);

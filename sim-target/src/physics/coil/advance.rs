@@ -43,6 +43,26 @@ impl WireModel {
         s.track.pending.as_ref().map(|p| p.end)
     }
 
+    /// The fraction at `t` on the pending step's continuous extension (the method's own
+    /// solution inside the step, of its order, without taking the step again): what a reading
+    /// of the mechanics needs. The committed fraction at or before the committed time, the
+    /// pending step's end beyond it; `None` when the step has no continuous extension (the
+    /// fixed-step methods) or the extension is not finite there.
+    pub fn fraction_on_step(&self, s: &CoilState, t: f64) -> Option<f64> {
+        let Some(p) = s.track.pending.as_ref() else {
+            return Some(s.xi);
+        };
+        if t <= s.track.time {
+            return Some(s.xi);
+        }
+        if t >= p.end {
+            return self.pending_knot(s).map(|k| k.xi);
+        }
+        let y = p.dense?.at(t);
+        let xi = self.fraction_and_rate(&s.branch, &y, &[0.0; STATE]).0;
+        xi.is_finite().then_some(xi)
+    }
+
     /// The fraction and its rate at the end of the pending step (the mechanics' last knot).
     pub fn pending_knot(&self, s: &CoilState) -> Option<Knot> {
         let p = s.track.pending.as_ref()?;
