@@ -15,7 +15,7 @@
 //!   of the branch at a band edge).
 
 use super::exprb::{Step, exprb43_with};
-use super::ode::{SmallOde, Tolerance};
+use super::ode::{EventValues, SmallOde, Tolerance};
 
 /// Smallest step the controller may take before it reports failure (s).
 pub const MIN_STEP_S: f64 = 1e-13;
@@ -214,6 +214,7 @@ where
 /// The first sign change of an event function (not `skip`) between two states of a trial
 /// step, located on the cubic interpolant: `(event, θ, g₀, g₁)`.
 #[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)]
 fn crossing<O, const N: usize, const Q: usize>(
     ode: &O,
     y0: &[f64; N],
@@ -222,12 +223,11 @@ fn crossing<O, const N: usize, const Q: usize>(
     f1: &[f64; N],
     h: f64,
     skip: Option<usize>,
+    (e0, e1): (&EventValues, &EventValues),
 ) -> Option<(usize, f64, f64, f64)>
 where
     O: SmallOde<N, Q> + ?Sized,
 {
-    let e0 = ode.events(y0);
-    let e1 = ode.events(y1);
     let mut first: Option<(usize, f64, f64, f64)> = None;
     for (k, (&g0, &g1)) in e0.as_slice().iter().zip(e1.as_slice()).enumerate() {
         if !changed(g0, g1) || skip == Some(k) {
@@ -281,6 +281,7 @@ where
     let mut h = h_try.min(h_max);
     let mut rejections = 0u32;
     let mut evaluations = 0u32;
+    let e0 = ode.events(y0);
     let grow = |err: f64| {
         if err > 0.0 {
             (0.9 * err.powf(-0.25)).clamp(0.2, 5.0)
@@ -303,10 +304,20 @@ where
         } else {
             f64::INFINITY
         };
-        if finite {
+        // the end's event values first: a step that fails the tolerance and crosses no event
+        // is retried without the end's derivative and Jacobian
+        let e1 = if finite { Some(ode.events(&s.y)) } else { None };
+        let crosses = e1.as_ref().is_some_and(|e1| {
+            e0.as_slice()
+                .iter()
+                .zip(e1.as_slice())
+                .enumerate()
+                .any(|(k, (&g0, &g1))| changed(g0, g1) && skip != Some(k))
+        });
+        if let (Some(e1), true) = (e1.as_ref(), err <= 1.0 || crosses) {
             let (f1, j1) = ode.rhs_jacobian(&s.y);
             evaluations += 1;
-            if let Some((k, theta, g0, g1)) = crossing(ode, y0, f0, &s.y, &f1, h, skip) {
+            if let Some((k, theta, g0, g1)) = crossing(ode, y0, f0, &s.y, &f1, h, skip, (&e0, e1)) {
                 let (theta, se) = land_on_event(
                     ode,
                     y0,
