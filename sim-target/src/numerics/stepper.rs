@@ -214,7 +214,6 @@ where
 /// The first sign change of an event function (not `skip`) between two states of a trial
 /// step, located on the cubic interpolant: `(event, θ, g₀, g₁)`.
 #[allow(clippy::too_many_arguments)]
-#[allow(clippy::too_many_arguments)]
 fn crossing<O, const N: usize, const Q: usize>(
     ode: &O,
     y0: &[f64; N],
