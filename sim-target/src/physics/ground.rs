@@ -108,6 +108,57 @@ impl Ground {
         g
     }
 
+    /// Makes `self` a copy of `source`, reusing its buffers (no allocation once the sizes
+    /// match): a scratch ground to move along a reading's radii.
+    pub fn copy_from(&mut self, source: &Ground) {
+        let Ground {
+            weight_n,
+            contact_k,
+            load_model,
+            bending_ei,
+            foundation_k,
+            beam,
+            order,
+            rest_length_m,
+            friction_coefficient,
+            tether_drag_n,
+            head_position_m,
+            loads,
+            slip_m,
+            centres,
+            mid_radii,
+            mid_lengths,
+            lengths_now,
+            lengths_end,
+            deltas,
+            load_radii,
+            end_loads,
+            by_delta,
+        } = source;
+        self.weight_n = *weight_n;
+        self.contact_k = *contact_k;
+        self.load_model = *load_model;
+        self.bending_ei = *bending_ei;
+        self.foundation_k = *foundation_k;
+        self.beam.copy_from(beam);
+        self.order.clone_from(order);
+        self.rest_length_m = *rest_length_m;
+        self.friction_coefficient = *friction_coefficient;
+        self.tether_drag_n = *tether_drag_n;
+        self.head_position_m = *head_position_m;
+        self.loads.clone_from(loads);
+        self.slip_m.clone_from(slip_m);
+        self.centres.clone_from(centres);
+        self.mid_radii.clone_from(mid_radii);
+        self.mid_lengths.clone_from(mid_lengths);
+        self.lengths_now.clone_from(lengths_now);
+        self.lengths_end.clone_from(lengths_end);
+        self.deltas.clone_from(deltas);
+        self.load_radii.clone_from(load_radii);
+        self.end_loads.clone_from(end_loads);
+        self.by_delta.clone_from(by_delta);
+    }
+
     /// Shares the weight among the segments of radii `radii` and lengths `lengths` (fills
     /// `loads`) by the scene's load model.
     pub fn share_load(&mut self, radii: &[f64], lengths: &[f64]) {
@@ -127,10 +178,13 @@ impl Ground {
     /// The rigid-axis load model: `Nᵢ = k_c·(lᵢ/l₀)·max(0, rᵢ − h)`, `Σ Nᵢ = W`.
     fn share_rigid(&mut self, radii: &[f64], lengths: &[f64]) {
         let n = radii.len().min(self.loads.len()).min(lengths.len());
-        self.order.clear();
-        self.order.extend(0..n);
-        self.order
-            .sort_unstable_by(|&a, &b| radii[b].total_cmp(&radii[a]));
+        if self.order.len() != n {
+            self.order.clear();
+            self.order.extend(0..n);
+        }
+        // widest first; the radii move little between two calls, so the previous order is
+        // nearly sorted and an insertion sort is linear
+        insertion_sort_by(&mut self.order, |a, b| radii[b].total_cmp(&radii[a]));
         let w_over_k = self.weight_n / self.contact_k;
         let weight = |i: usize| lengths[i] / self.rest_length_m;
         let (mut sum, mut sum_w) = (0.0, 0.0);
@@ -325,6 +379,19 @@ fn relative_centres(lengths: &[f64], out: &mut [f64]) {
     for (c, &l) in out.iter_mut().zip(lengths) {
         *c = -(acc + 0.5 * l);
         acc += l;
+    }
+}
+
+/// Sorts `v` by `cmp` in place, stably: linear on input that is sorted already or nearly so.
+fn insertion_sort_by<T: Copy>(v: &mut [T], mut cmp: impl FnMut(T, T) -> std::cmp::Ordering) {
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && cmp(v[j - 1], x) == std::cmp::Ordering::Greater {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
     }
 }
 

@@ -40,13 +40,37 @@ impl WireModel {
 
     /// Time of the end of the step that runs ahead of the committed state, if any.
     pub fn pending_end(&self, s: &CoilState) -> Option<f64> {
-        s.track.pending.map(|p| p.end)
+        s.track.pending.as_ref().map(|p| p.end)
+    }
+
+    /// The fraction at `t` on the pending step's continuous extension (the method's own
+    /// solution inside the step, of its order, without taking the step again): what a reading
+    /// of the mechanics needs. The committed fraction at or before the committed time, the
+    /// pending step's end beyond it; `None` when the step has no continuous extension (the
+    /// fixed-step methods) or the extension is not finite there.
+    pub fn fraction_on_step(&self, s: &CoilState, t: f64) -> Option<f64> {
+        let Some(p) = s.track.pending.as_ref() else {
+            return Some(s.xi);
+        };
+        if t <= s.track.time {
+            return Some(s.xi);
+        }
+        if t >= p.end {
+            return self.pending_knot(s).map(|k| k.xi);
+        }
+        let y = p.dense?.at(t);
+        let xi = self.fraction_and_rate(&s.branch, &y, &[0.0; STATE]).0;
+        xi.is_finite().then_some(xi)
     }
 
     /// The fraction and its rate at the end of the pending step (the mechanics' last knot).
     pub fn pending_knot(&self, s: &CoilState) -> Option<Knot> {
-        let p = s.track.pending?;
-        let (xi, rate) = self.fraction_and_rate(&s.branch, &p.y, &p.f1);
+        let p = s.track.pending.as_ref()?;
+        let (xi, rate) = if p.fraction.0.is_nan() {
+            self.fraction_and_rate(&s.branch, &p.y, &p.f1)
+        } else {
+            p.fraction
+        };
         Some(Knot {
             t: p.end,
             xi,
@@ -257,6 +281,7 @@ impl WireModel {
             f1,
             j1,
             event: None,
+            fraction: (f64::NAN, f64::NAN),
         }
     }
 
@@ -304,8 +329,8 @@ impl WireModel {
         }
         loop {
             let (inst, edge) = self.pwm_piece(s.track.time, s.duty, set.pwm_hz);
-            if let Some(p) = s.track.pending {
-                if p.end <= until {
+            if s.track.pending.is_some() {
+                if let Some(p) = s.track.pending.take_if(|p| p.end <= until) {
                     self.commit(s, &p, counters, knots);
                     if s.track.time >= edge - 1e-12 * edge.abs().max(1.0) {
                         // a PWM edge: the drive switches here
@@ -345,6 +370,7 @@ impl WireModel {
                 });
             }
             s.track.h = taken.h_next.min(set.max_step_s);
+            p.fraction = self.fraction_and_rate(&s.branch, &p.y, &p.f1);
             s.track.pending = Some(p);
         }
     }
@@ -405,6 +431,7 @@ impl WireModel {
                 f1: [0.0; STATE],
                 j1: [[0.0; STATE]; STATE],
                 event: None,
+                fraction: (f64::NAN, f64::NAN),
             };
             self.commit_state(s, &p, counters);
             s.track.fj = None;
