@@ -66,11 +66,9 @@ impl WireModel {
     /// The fraction and its rate at the end of the pending step (the mechanics' last knot).
     pub fn pending_knot(&self, s: &CoilState) -> Option<Knot> {
         let p = s.track.pending.as_ref()?;
-        let (xi, rate) = if p.fraction.0.is_nan() {
-            self.fraction_and_rate(&s.branch, &p.y, &p.f1)
-        } else {
-            p.fraction
-        };
+        let (xi, rate) = p
+            .fraction
+            .unwrap_or_else(|| self.fraction_and_rate(&s.branch, &p.y, &p.f1));
         Some(Knot {
             t: p.end,
             xi,
@@ -281,7 +279,7 @@ impl WireModel {
             f1,
             j1,
             event: None,
-            fraction: (f64::NAN, f64::NAN),
+            fraction: None,
         }
     }
 
@@ -370,7 +368,7 @@ impl WireModel {
                 });
             }
             s.track.h = taken.h_next.min(set.max_step_s);
-            p.fraction = self.fraction_and_rate(&s.branch, &p.y, &p.f1);
+            p.fraction = Some(self.fraction_and_rate(&s.branch, &p.y, &p.f1));
             s.track.pending = Some(p);
         }
     }
@@ -431,7 +429,7 @@ impl WireModel {
                 f1: [0.0; STATE],
                 j1: [[0.0; STATE]; STATE],
                 event: None,
-                fraction: (f64::NAN, f64::NAN),
+                fraction: None,
             };
             self.commit_state(s, &p, counters);
             s.track.fj = None;

@@ -177,8 +177,8 @@ struct Pending {
     f1: [f64; STATE],
     j1: [[f64; STATE]; STATE],
     event: Option<usize>,
-    /// ξ and dξ/dt at the end on the branch the step was taken on (NaN until known).
-    fraction: (f64, f64),
+    /// ξ and dξ/dt at the end on the branch the step was taken on (`None` until known).
+    fraction: Option<(f64, f64)>,
 }
 
 /// The integrator's memory of one coil.
@@ -297,7 +297,7 @@ fn adaptive<const N: usize, O: SmallOde<N, 2>>(
             f1: from_n(&a.f1, &ZERO),
             j1: jac_from_n(&a.j1),
             event: a.event,
-            fraction: (f64::NAN, f64::NAN),
+            fraction: None,
         },
         h_next,
         rejections: a.rejections,
